@@ -60,6 +60,7 @@ set_tests_properties(roundtrip_python_checks PROPERTIES FIXTURES_REQUIRED roundt
 if(T2H_PARITY_TESTS)
   add_test(NAME open_hand COMMAND ${PY} ${TOOLS}/tests/test_open_hand.py)
   add_test(NAME synth_data COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_synth.py)
+  add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
   add_test(NAME reference_state_dicts COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_reference_state_dicts.py)
   t2h_unit_test(test_ops unit/test_ops.cpp)
   add_test(NAME op_references COMMAND ${PY} ${TOOLS}/tests/make_op_references.py ${T2H_FIXTURES}/op_references.t2h.gguf)

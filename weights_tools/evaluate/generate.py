@@ -1,0 +1,73 @@
+"""Running ``text2hoi generate`` for held-out items, a few processes at a time.
+
+    objects = ObjectArguments("model.t2h.gguf", data, tmpdir)
+    runs = [Run(text, objects.argument(k), seed, json_path), ...]
+    seconds = run_all("build/text2hoi", "model.t2h.gguf", runs, processes=2, options=["--steps", "50"])
+
+The object of an item is passed as the catalogue name whose mesh is the item's mesh when
+the weight file has one (it keeps an articulated object's lid labels), else as an OBJ
+written from the split's object table (exact float32 vertices; no lid labels: the CLI
+reads none from a mesh file). One run gives both the refined hands ("params") and the
+sampler's ("coarse", what --no-refine would give: the refiner draws no random numbers).
+"""
+
+import collections
+import concurrent.futures
+import os
+import subprocess
+import time
+
+import numpy as np
+
+import random_model
+import t2h_gguf
+
+__all__ = ["Run", "ObjectArguments", "run_all"]
+
+Run = collections.namedtuple("Run", "text object seed json")
+
+
+class ObjectArguments:
+    """--object values for the objects of a loaded split's table."""
+
+    def __init__(self, weights, data, tmpdir):
+        f = t2h_gguf.read(weights)
+        names = list(f.value("text2hoi.objects.names")) if "text2hoi.objects.names" in f.metadata else []
+        self.catalogue = [(n, f.tensor(f"objects.{n}.vertices")) for n in names if f"objects.{n}.vertices" in f.tensors]
+        self.data, self.tmpdir, self.done = data, tmpdir, {}
+
+    def argument(self, k):
+        """The catalogue name with object k's mesh, else the path of its OBJ."""
+        if k not in self.done:
+            verts, faces, _ = self.data.object_mesh(k)
+            same = [n for n, v in self.catalogue if v.shape == verts.shape and np.allclose(v, verts, atol=1e-6)]
+            if same:
+                self.done[k] = same[0]
+            else:
+                path = os.path.join(self.tmpdir, f"{self.data.a['obj_name'][k]}.obj")
+                random_model.write_obj(path, verts, faces)
+                self.done[k] = path
+        return self.done[k]
+
+    def lid_labels_lost(self, k):
+        """True when object k is articulated but goes to the CLI as a mesh file."""
+        return bool(self.data.a["obj_articulated"][k]) and self.argument(k).endswith(".obj")
+
+
+def _one(cli, weights, run, options):
+    glb = os.path.splitext(run.json)[0] + ".glb"
+    cmd = [cli, "generate", run.text, "--weights", weights, "--object", run.object, "--seed", str(run.seed),
+           "--json", run.json, "--out", glb, "--force", "--quiet"] + list(options)
+    t = time.time()
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode:
+        raise RuntimeError(f"{' '.join(cmd)}\nexit {done.returncode}: {done.stderr.strip()}")
+    os.remove(glb)
+    return time.time() - t
+
+
+def run_all(cli, weights, runs, processes=2, options=()):
+    """Runs every ``Run`` (at most ``processes`` at once) with the extra CLI ``options``;
+    returns their wall times (s)."""
+    with concurrent.futures.ThreadPoolExecutor(max_workers=processes) as pool:
+        return list(pool.map(lambda r: _one(cli, weights, r, options), runs))
