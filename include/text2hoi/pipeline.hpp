@@ -79,6 +79,11 @@ struct GenerateOptions {
   std::optional<HandType> hand;  // overrides the text lookup
   int64_t frames = 0;            // 0 = the length CVAE's; else 1 … max_frames
   bool refine = true;            // run the refiner on the sampler's hands
+  // Diffusion steps: 0 = all of the schedule's (1000, the release); fewer (2 … T) run the
+  // respaced process, DDPM or DDIM (sampler.hpp).
+  int64_t steps = 0;
+  SamplerMethod sampler = SamplerMethod::ddpm;
+  float ddim_eta = 0.f;
   // Called after every diffusion step with (steps done, total); returning false cancels
   // the generation (StatusCode::cancelled).
   std::function<bool(int64_t done, int64_t total)> progress;
@@ -378,6 +383,9 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   const DenoiserCondition cond{c_text, condition.data(), g.frames, left, right};
   SamplerOptions sampler;
   sampler.seed = options.seed;
+  sampler.steps = options.steps;
+  sampler.method = options.sampler;
+  sampler.ddim_eta = options.ddim_eta;
   sampler.progress = options.progress;
   FloatBuffer motion(static_cast<size_t>(sizes.motion_size()));
   if (Status s = sample(denoiser_, schedule_, cond, sampler, motion.data()); !s) return s;

@@ -22,6 +22,18 @@
 //                             + exp(½ log σ²_t) · ε_t,   with ε_0 = 0.
 // No clamping of x̂0, no guidance.
 //
+// Fewer steps (SamplerOptions::steps = K, 2 ≤ K < T; 0 = all T):
+//   the steps kept are t_k = round(k (T − 1)/(K − 1)), k = 0 … K−1 (improved-diffusion's
+//   space_timesteps: evenly spaced, first and last kept); the denoiser still sees t_k.
+//   Respaced DDPM (method ddpm) is the same process on those steps: ᾱ'_k = ᾱ_{t_k},
+//   ᾱ'_prev,k = ᾱ_{t_{k−1}} (1 for k = 0), β'_k = 1 − ᾱ'_k/ᾱ'_prev,k, then the update and
+//   clipped variance above with the primed values.
+//   DDIM (method ddim, Song et al. 2021, with x0 prediction): ε̂ = (x_t − √ᾱ x̂0)/√(1 − ᾱ),
+//   σ = η √((1 − ᾱ_prev)/(1 − ᾱ)) √(1 − ᾱ/ᾱ_prev),
+//   x_prev = √ᾱ_prev x̂0 + √(1 − ᾱ_prev − σ²) ε̂ + σ ε   (ε drawn only when σ > 0).
+//   ε of step k is drawn as ε_{t_k} above (same numbers, same indices), so K = T with
+//   method ddpm is exactly the release's loop.
+//
 // Random numbers (rng.hpp; weights_tools/reference/rng.py replays them). With
 // N = motion_size() and `offset` an element's index in the motion layout:
 //   x_T[offset] = normal number `offset` of RngStream::initial_motion
@@ -33,9 +45,7 @@
 // "cosine"; the release's other option, "linear", is not supported), cosine_s (f64, s),
 // max_beta (f64).
 //
-// Fewer steps (respacing, DDIM) are meant to come as further SamplerOptions fields that
-// select the steps and the update rule; a default-constructed SamplerOptions will keep
-// meaning the release's full DDPM loop.
+// A default-constructed SamplerOptions means the release's full DDPM loop.
 #pragma once
 
 #include <cmath>
@@ -55,6 +65,9 @@ class Schedule {
  public:
   static Result<Schedule> cosine(int64_t steps, double s = 0.008, double max_beta = 0.999);
   static Result<Schedule> load(const WeightFile& file, const std::string& prefix = "diffusion");
+  // The process on `count` evenly spaced steps of this one (see the top of this header);
+  // count = steps() gives this schedule back.
+  Result<Schedule> respaced(int64_t count) const;
 
   // The coefficients of step t: x_{t−1} = coef_x0 · x̂0 + coef_xt · x_t + sigma · ε.
   struct Step {
@@ -69,6 +82,8 @@ class Schedule {
   }
 
   int64_t steps() const { return static_cast<int64_t>(betas_.size()); }
+  // The denoiser's timestep of step i (i itself unless respaced).
+  int64_t timestep(int64_t i) const { return timesteps_.empty() ? i : timesteps_[static_cast<size_t>(i)]; }
   const std::vector<float>& betas() const { return betas_; }
   const std::vector<float>& alphas() const { return alphas_; }
   const std::vector<float>& alpha_bars() const { return alpha_bars_; }
@@ -77,17 +92,28 @@ class Schedule {
   const std::vector<float>& posterior_log_variance_clipped() const { return log_variance_; }
 
  private:
+  // Fills α, ᾱ_prev, σ² and the clipped log σ² from β_ and ᾱ_.
+  Status finish();
+
   std::vector<float> betas_, alphas_, alpha_bars_, alpha_bars_prev_, variance_, log_variance_;
+  std::vector<int64_t> timesteps_;  // empty: step i is timestep i
 };
+
+enum class SamplerMethod { ddpm, ddim };
 
 struct SamplerOptions {
   uint64_t seed = 0;
+  // Steps to run: 0 = every step of the schedule (the release); else 2 … T, evenly spaced.
+  int64_t steps = 0;
+  SamplerMethod method = SamplerMethod::ddpm;
+  float ddim_eta = 0.f;  // DDIM's η in [0, 1]: 0 deterministic, 1 as much noise as DDPM
   // Called after every step with (steps done, total steps); returning false stops the
   // loop, and sample() returns StatusCode::cancelled.
   std::function<bool(int64_t done, int64_t total)> progress;
 };
 
-// Runs the full DDPM loop of `schedule` and writes x_0 to motion[net.sizes().motion_size()].
+// Runs the sampling loop (options: all steps of `schedule` or fewer, DDPM or DDIM) and
+// writes x_0 to motion[net.sizes().motion_size()].
 // On failure `motion` is left unchanged.
 inline Status sample(const Denoiser& net, const Schedule& schedule, const DenoiserCondition& condition, const SamplerOptions& options,
               float* motion);
@@ -109,25 +135,57 @@ inline Result<Schedule> Schedule::cosine(int64_t steps, double s, double max_bet
   Schedule out;
   const size_t n = static_cast<size_t>(steps);
   out.betas_.resize(n);
-  out.alphas_.resize(n);
   out.alpha_bars_.resize(n);
-  out.alpha_bars_prev_.resize(n);
-  out.variance_.resize(n);
-  out.log_variance_.resize(n);
   double product = 1;
   for (size_t i = 0; i < n; ++i) {
     const double b = 1 - bar(double(i + 1) / double(steps)) / bar(double(i) / double(steps));
     out.betas_[i] = static_cast<float>(std::min(b, max_beta));
-    out.alphas_[i] = 1.f - out.betas_[i];
-    product *= out.alphas_[i];
+    product *= 1.f - out.betas_[i];
     out.alpha_bars_[i] = static_cast<float>(product);
-    out.alpha_bars_prev_[i] = i == 0 ? 1.f : out.alpha_bars_[i - 1];
-    out.variance_[i] = out.betas_[i] * (1.f - out.alpha_bars_prev_[i]) / (1.f - out.alpha_bars_[i]);
-    if (!(out.alpha_bars_[i] < 1.f) || !std::isfinite(out.variance_[i]))
-      return Status(StatusCode::invalid_argument, "diffusion schedule: step " + std::to_string(i) + " of " + std::to_string(steps) +
+  }
+  if (Status st = out.finish(); !st) return st;
+  return out;
+}
+
+inline Status Schedule::finish() {
+  const size_t n = betas_.size();
+  alphas_.resize(n);
+  alpha_bars_prev_.resize(n);
+  variance_.resize(n);
+  log_variance_.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    alphas_[i] = 1.f - betas_[i];
+    alpha_bars_prev_[i] = i == 0 ? 1.f : alpha_bars_[i - 1];
+    variance_[i] = betas_[i] * (1.f - alpha_bars_prev_[i]) / (1.f - alpha_bars_[i]);
+    if (!(alpha_bars_[i] < 1.f) || !std::isfinite(variance_[i]))
+      return Status(StatusCode::invalid_argument, "diffusion schedule: step " + std::to_string(i) + " of " + std::to_string(n) +
                                                       " has no noise in float32 (too many steps)");
   }
-  for (size_t i = 0; i < n; ++i) out.log_variance_[i] = std::log(out.variance_[i == 0 ? 1 : i]);
+  for (size_t i = 0; i < n; ++i) log_variance_[i] = std::log(variance_[i == 0 ? 1 : i]);
+  return ok_status();
+}
+
+inline Result<Schedule> Schedule::respaced(int64_t count) const {
+  const int64_t total = steps();
+  if (count == total && timesteps_.empty()) return *this;
+  if (!timesteps_.empty()) return Status(StatusCode::invalid_argument, "diffusion schedule: respacing a respaced schedule is not supported");
+  if (count < 2 || count > total)
+    return Status(StatusCode::invalid_argument, "sampler: " + std::to_string(count) + " steps requested; the schedule allows 2 to " +
+                                                    std::to_string(total) + " (or 0 for all)");
+  Schedule out;
+  out.timesteps_.resize(static_cast<size_t>(count));
+  out.betas_.resize(static_cast<size_t>(count));
+  out.alpha_bars_.resize(static_cast<size_t>(count));
+  const double stride = double(total - 1) / double(count - 1);
+  float previous = 1.f;
+  for (int64_t k = 0; k < count; ++k) {
+    const size_t i = static_cast<size_t>(k);
+    out.timesteps_[i] = static_cast<int64_t>(std::llround(double(k) * stride));
+    out.alpha_bars_[i] = alpha_bars_[static_cast<size_t>(out.timesteps_[i])];
+    out.betas_[i] = static_cast<float>(1.0 - double(out.alpha_bars_[i]) / double(previous));
+    previous = out.alpha_bars_[i];
+  }
+  if (Status st = out.finish(); !st) return st;
   return out;
 }
 
@@ -147,13 +205,19 @@ inline Result<Schedule> Schedule::load(const WeightFile& file, const std::string
   return out;
 }
 
-inline Status sample(const Denoiser& net, const Schedule& schedule, const DenoiserCondition& condition, const SamplerOptions& options,
+inline Status sample(const Denoiser& net, const Schedule& base, const DenoiserCondition& condition, const SamplerOptions& options,
                      float* motion) {
   const DenoiserSizes& z = net.sizes();
+  if (base.steps() > z.pe_rows)
+    return Status(StatusCode::invalid_argument, "sampler: the schedule has " + std::to_string(base.steps()) +
+                                                    " steps but the denoiser's timestep table only " + std::to_string(z.pe_rows) + " rows");
+  if (options.steps < 0) return Status(StatusCode::invalid_argument, "sampler: steps = " + std::to_string(options.steps) + " is negative");
+  if (!(options.ddim_eta >= 0.f && options.ddim_eta <= 1.f))
+    return Status(StatusCode::invalid_argument, "sampler: DDIM eta = " + std::to_string(options.ddim_eta) + " must be in [0, 1]");
+  Result<Schedule> respaced = base.respaced(options.steps == 0 ? base.steps() : options.steps);
+  if (!respaced) return respaced.status();
+  const Schedule& schedule = *respaced;
   const int64_t steps = schedule.steps();
-  if (steps > z.pe_rows)
-    return Status(StatusCode::invalid_argument, "sampler: the schedule has " + std::to_string(steps) + " steps but the denoiser's timestep table only " +
-                                                    std::to_string(z.pe_rows) + " rows");
   DenoiserWorkspace ws;
   if (Status s = net.prepare(condition, ws); !s) return s;
 
@@ -172,25 +236,38 @@ inline Status sample(const Denoiser& net, const Schedule& schedule, const Denois
   const Rng rng(options.seed);
   for (const Run& r : runs) rng.normal(RngStream::initial_motion, uint64_t(r.begin), x.data() + r.begin, uint64_t(r.count));
 
-  for (int64_t t = steps - 1; t >= 0; --t) {
+  for (int64_t k = steps - 1; k >= 0; --k) {
+    const int64_t t = schedule.timestep(k);
     if (Status s = net.denoise(x.data(), t, ws, x0.data()); !s) return s;
-    const Schedule::Step c = schedule.step(t);
+    // x_prev = a · x̂0 + b · x_t + sigma · ε (DDPM's posterior, or DDIM's update written the same way).
+    float a, b, sigma;
+    if (options.method == SamplerMethod::ddpm) {
+      const Schedule::Step c = schedule.step(k);
+      a = c.coef_x0, b = c.coef_xt, sigma = k > 0 ? c.sigma : 0.f;
+    } else {
+      const size_t i = static_cast<size_t>(k);
+      const float bar = schedule.alpha_bars()[i], prev = schedule.alpha_bars_prev()[i];
+      sigma = options.ddim_eta * std::sqrt((1.f - prev) / (1.f - bar)) * std::sqrt(1.f - bar / prev);
+      const float direction = std::sqrt(std::max(0.f, 1.f - prev - sigma * sigma)) / std::sqrt(1.f - bar);
+      a = std::sqrt(prev) - direction * std::sqrt(bar);
+      b = direction;
+    }
     for (const Run& r : runs) {
       float* xr = x.data() + r.begin;
       const float* pr = x0.data() + r.begin;
-      if (t > 0) {
+      if (sigma > 0.f) {
         float* e = noise.data() + r.begin;
         rng.normal(RngStream::step_noise, uint64_t(t) * size + uint64_t(r.begin), e, uint64_t(r.count));
         for (int64_t i = 0; i < r.count; ++i) {
-          const float mean = pr[i] * c.coef_x0 + xr[i] * c.coef_xt;
-          xr[i] = mean + c.sigma * e[i];
+          const float mean = pr[i] * a + xr[i] * b;
+          xr[i] = mean + sigma * e[i];
         }
       } else {
-        for (int64_t i = 0; i < r.count; ++i) xr[i] = pr[i] * c.coef_x0 + xr[i] * c.coef_xt;
+        for (int64_t i = 0; i < r.count; ++i) xr[i] = pr[i] * a + xr[i] * b;
       }
     }
-    if (options.progress && !options.progress(steps - t, steps))
-      return Status(StatusCode::cancelled, "sampler: cancelled by the progress callback after step " + std::to_string(steps - t) + " of " +
+    if (options.progress && !options.progress(steps - k, steps))
+      return Status(StatusCode::cancelled, "sampler: cancelled by the progress callback after step " + std::to_string(steps - k) + " of " +
                                                std::to_string(steps));
   }
   std::copy(x.begin(), x.end(), motion);

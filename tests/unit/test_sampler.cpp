@@ -3,7 +3,7 @@
 // weights_tools/reference/rng.py (weights_tools/tests/parity_texthom.py writes the cases).
 //
 // Tolerances: schedule arrays and step coefficients within 1e-7 relative per element;
-// a whole sampling run within 1e-3 * (1 + max |PyTorch|). The test suite "slow" (the
+// a whole sampling run (all steps, respaced DDPM, DDIM) within 1e-3 * (1 + max |PyTorch|). The test suite "slow" (the
 // paper-size 1000-step run, fixture from parity_texthom.py --slow) is not run by default.
 #include <doctest/doctest.h>
 
@@ -49,10 +49,16 @@ void check_sampling(const t2h::WeightFile& file, const t2h::Denoiser& net, const
   REQUIRE(expected.numel() == net.sizes().motion_size());
   t2h::SamplerOptions options;
   options.seed = static_cast<uint64_t>((*p)[3]);
+  const t2h::TensorView how = part(file, c + ".sampler");  // [steps (0 = all), ddim?, eta]
+  REQUIRE(how.numel() == 3);
+  options.steps = static_cast<int64_t>(how.data[0]);
+  options.method = how.data[1] != 0 ? t2h::SamplerMethod::ddim : t2h::SamplerMethod::ddpm;
+  options.ddim_eta = how.data[2];
+  const int64_t steps = options.steps == 0 ? schedule.steps() : options.steps;
   int64_t calls = 0;
   options.progress = [&](int64_t done, int64_t total) {
     CHECK(done == ++calls);
-    CHECK(total == schedule.steps());
+    CHECK(total == steps);
     return true;
   };
   std::vector<float> motion(size_t(expected.numel()), -1.f);
@@ -61,15 +67,15 @@ void check_sampling(const t2h::WeightFile& file, const t2h::Denoiser& net, const
                                     options, motion.data());
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   REQUIRE_MESSAGE(s, s.message());
-  CHECK(calls == schedule.steps());
+  CHECK(calls == steps);
   double err = 0, ref = 0;
   for (size_t i = 0; i < motion.size(); ++i) {
     err = std::max(err, std::fabs(double(motion[i]) - expected.data[i]));
     ref = std::max(ref, std::fabs(double(expected.data[i])));
   }
   const double tol = 1e-3 * (1 + ref);
-  std::printf("  sample.%-18s T %4lld  max|err| %.3g  (max|ref| %.3g, tolerance %.3g)  %.2f s\n", name.c_str(),
-              static_cast<long long>(schedule.steps()), err, ref, tol, seconds);
+  std::printf("  sample.%-18s T %4lld steps %4lld  max|err| %.3g  (max|ref| %.3g, tolerance %.3g)  %.2f s\n", name.c_str(),
+              static_cast<long long>(schedule.steps()), static_cast<long long>(steps), err, ref, tol, seconds);
   CHECK_MESSAGE(err <= tol, name << ": max error " << err);
 }
 
@@ -145,6 +151,34 @@ TEST_CASE("sampler: full loops of a small model vs PyTorch with the same noise")
   check_sampling(fixture(), small_model(), load_schedule(fixture(), "diffusion_short"), "small_short_right");
 }
 
+TEST_CASE("sampler: fewer steps (respaced DDPM, DDIM) vs PyTorch with the same noise") {
+  const t2h::Schedule full = load_schedule(fixture(), "diffusion");
+  for (const char* name : {"small_ddpm_25", "small_ddim_10", "small_ddim_eta"}) check_sampling(fixture(), small_model(), full, name);
+}
+
+TEST_CASE("schedule: respacing") {
+  const t2h::Schedule full = load_schedule(fixture(), "diffusion");
+  t2h::Result<t2h::Schedule> r = full.respaced(10);
+  REQUIRE_MESSAGE(r, r.status().message());
+  REQUIRE(r->steps() == 10);
+  CHECK(r->timestep(0) == 0);
+  CHECK(r->timestep(9) == 999);
+  CHECK(r->timestep(1) == 111);  // round(999 / 9)
+  for (int64_t k = 0; k < 10; ++k) CHECK(r->alpha_bars()[size_t(k)] == full.alpha_bars()[size_t(r->timestep(k))]);
+  CHECK(r->alpha_bars_prev()[0] == 1.f);
+  // All steps: the schedule itself, bit for bit.
+  t2h::Result<t2h::Schedule> same = full.respaced(full.steps());
+  REQUIRE(same);
+  CHECK(same->betas() == full.betas());
+  CHECK(same->timestep(500) == 500);
+  for (int64_t bad : {int64_t(0), int64_t(1), int64_t(1001), int64_t(-5)}) {
+    t2h::Result<t2h::Schedule> b = full.respaced(bad);
+    CHECK(b.status().code() == t2h::StatusCode::invalid_argument);
+    CHECK(b.status().message().find("2 to 1000") != std::string::npos);
+  }
+  CHECK(r->respaced(5).status().code() == t2h::StatusCode::invalid_argument);
+}
+
 TEST_CASE("sampler: cancel, bad arguments") {
   const t2h::Denoiser& net = small_model();
   const t2h::Schedule schedule = load_schedule(fixture(), "diffusion_short");
@@ -169,6 +203,22 @@ TEST_CASE("sampler: cancel, bad arguments") {
   t2h::DenoiserCondition bad = cond;
   bad.frames = net.sizes().max_frames + 1;
   CHECK(t2h::sample(net, schedule, bad, {}, motion.data()).code() == t2h::StatusCode::invalid_argument);
+
+  for (int64_t steps : {int64_t(-1), int64_t(1), int64_t(51)}) {
+    t2h::SamplerOptions o;
+    o.steps = steps;
+    s = t2h::sample(net, schedule, cond, o, motion.data());
+    CHECK(s.code() == t2h::StatusCode::invalid_argument);
+  }
+  for (float eta : {-0.1f, 1.5f, NAN}) {
+    t2h::SamplerOptions o;
+    o.method = t2h::SamplerMethod::ddim;
+    o.ddim_eta = eta;
+    s = t2h::sample(net, schedule, cond, o, motion.data());
+    CHECK(s.code() == t2h::StatusCode::invalid_argument);
+    CHECK(s.message().find("eta") != std::string::npos);
+  }
+  CHECK(std::all_of(motion.begin(), motion.end(), [](float v) { return v == 7.f; }));  // still unchanged
 }
 
 TEST_CASE("sampler: paper size, 1000 steps" * doctest::test_suite("slow")) {

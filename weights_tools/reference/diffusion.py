@@ -49,17 +49,39 @@ class Schedule:
             betas = torch.linspace(beta_1, beta_T, T)
         else:
             raise ValueError("unknown schedule %r" % schedule)
-        self.T = T
+        self._finish(betas, torch.cumprod(1 - betas, dim=0))
+        self.timesteps = list(range(T))
+        if device is not None:
+            self.to(device)
+
+    def _finish(self, betas, alpha_bars):
+        self.T = len(betas)
         self.betas = betas
         self.alphas = 1 - betas
-        self.alpha_bars = torch.cumprod(self.alphas, dim=0)
+        self.alpha_bars = alpha_bars
         self.alpha_prev_bars = torch.cat([torch.ones(1), self.alpha_bars[:-1]])
         self.posterior_variance = betas * (1.0 - self.alpha_prev_bars) / (1.0 - self.alpha_bars)
         self.posterior_log_variance_clipped = torch.log(
             torch.cat([self.posterior_variance[1:2], self.posterior_variance[1:]])
         )
-        if device is not None:
-            self.to(device)
+
+    def respaced(self, count: int) -> "Schedule":
+        """The process on ``count`` evenly spaced steps t_k = round(k (T-1)/(count-1))
+        (improved-diffusion's space_timesteps): alpha_bar'_k = alpha_bar_{t_k}, beta'_k =
+        1 - alpha_bar'_k / alpha_bar'_{k-1} (in float64, rounded to float32, as
+        include/text2hoi/sampler.hpp). ``timesteps[k]`` is what the denoiser sees."""
+        if count == self.T:
+            return self
+        if not 2 <= count <= self.T:
+            raise ValueError(f"{count} steps requested; 2 to {self.T} allowed")
+        stride = (self.T - 1) / (count - 1)
+        kept = [int(math.floor(k * stride + 0.5)) for k in range(count)]  # llround: halves away from zero
+        bars = self.alpha_bars[kept]
+        prev = torch.cat([torch.ones(1, dtype=torch.float64), bars[:-1].double()])
+        out = Schedule.__new__(Schedule)
+        out._finish((1.0 - bars.double() / prev).float(), bars)
+        out.timesteps = kept
+        return out
 
     def to(self, device):
         for name in ("betas", "alphas", "alpha_bars", "alpha_prev_bars",
@@ -97,8 +119,19 @@ class Schedule:
             noise = torch.zeros_like(x_t)
         return mu + self.posterior_std(t) * noise
 
-    def sample(self, denoise, x_T, noise_fn, t_start=None):
-        """The release's DDPM loop over a tuple of streams (left, right, object).
+    def ddim_coefficients(self, k: int, eta: float):
+        """(a, b, sigma) of DDIM's update x_prev = a x0_hat + b x_t + sigma eps at step k
+        (float32, in the order of include/text2hoi/sampler.hpp)."""
+        bar, prev = self.alpha_bars[k], self.alpha_prev_bars[k]
+        eta = torch.tensor(eta, dtype=torch.float32)
+        sigma = eta * torch.sqrt((1 - prev) / (1 - bar)) * torch.sqrt(1 - bar / prev)
+        direction = torch.sqrt(torch.clamp(1 - prev - sigma * sigma, min=0)) / torch.sqrt(1 - bar)
+        return torch.sqrt(prev) - direction * torch.sqrt(bar), direction, sigma
+
+    def sample(self, denoise, x_T, noise_fn, t_start=None, method="ddpm", eta=0.0):
+        """The release's DDPM loop over a tuple of streams (left, right, object); on a
+        respaced schedule the same loop over its steps (the denoiser and noise_fn get
+        the original timestep), or with method "ddim" DDIM's update with this eta.
 
         Args:
             denoise: callable (streams tuple, t int) -> tuple of x0 predictions.
@@ -112,10 +145,18 @@ class Schedule:
         """
         xs = tuple(x_T)
         start = self.T - 1 if t_start is None else t_start
-        for t in range(start, -1, -1):
-            noises = noise_fn(t) if t > 0 else (None,) * len(xs)
-            preds = denoise(xs, t)
-            xs = tuple(self.p_sample(p, x, t, n) for p, x, n in zip(preds, xs, noises))
+        for k in range(start, -1, -1):
+            t = self.timesteps[k]
+            if method == "ddpm":
+                noises = noise_fn(t) if k > 0 else (None,) * len(xs)
+                preds = denoise(xs, t)
+                xs = tuple(self.p_sample(p, x, k, n) for p, x, n in zip(preds, xs, noises))
+            else:
+                a, b, sigma = self.ddim_coefficients(k, eta)
+                noises = noise_fn(t) if float(sigma) > 0 else None
+                preds = denoise(xs, t)
+                xs = tuple(p * a + x * b + (sigma * noises[i] if noises is not None else 0)
+                           for i, (p, x) in enumerate(zip(preds, xs)))
         return xs
 
 

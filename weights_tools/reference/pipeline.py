@@ -82,8 +82,10 @@ def object_condition(m, vertices, triangles, seed, c_text, vertex_top=None):
 
 
 @torch.no_grad()
-def generate(m, text, vertices, triangles, seed, hand_type=None, frames=None, vertex_top=None):
-    """One generation. Returns a dict of numpy arrays and values (see the keys below)."""
+def generate(m, text, vertices, triangles, seed, hand_type=None, frames=None, vertex_top=None, steps=0, method="ddpm",
+             eta=0.0):
+    """One generation. Returns a dict of numpy arrays and values (see the keys below).
+    steps / method / eta: the sampler (0 = all the schedule's steps; "ddpm" or "ddim")."""
     c_text = encode_text(m, text)
     hand_type = hand_type or choose_hand_type(m, c_text)
 
@@ -114,7 +116,9 @@ def generate(m, text, vertices, triangles, seed, hand_type=None, frames=None, ve
         return m.texthom(xs[0], xs[1], xs[2], obj_feat, ts, c_text, left_valid, right_valid, valid)
 
     x_T = motion_noise(seed, rng.INITIAL_MOTION, 0, sizes)
-    xl, xr, xo = m.schedule.sample(denoise, x_T, lambda t: motion_noise(seed, rng.STEP_NOISE, t * total, sizes))
+    schedule = m.schedule.respaced(steps or m.schedule.T)
+    xl, xr, xo = schedule.sample(denoise, x_T, lambda t: motion_noise(seed, rng.STEP_NOISE, t * total, sizes),
+                                 method=method, eta=eta)
 
     # Coarse hands -> joints; posed object points; refiner; final hands.
     present = [s for s, v in (("left", left_valid), ("right", right_valid)) if bool(v.any())]

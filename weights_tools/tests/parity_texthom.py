@@ -17,8 +17,9 @@ Cases, as tensors "case.<name>.<part>":
               params i64 [frames, left, right, t], expected (reference output at the valid
               positions, 0 elsewhere). The reference masks padded keys; each case is run
               twice with different garbage to show the valid outputs do not depend on it.
-  sample.*    text, object, params i64 [frames, left, right, seed], expected: the
-              reference's full DDPM loop (Schedule.sample) replaying the noise of rng.hpp
+  sample.*    text, object, params i64 [frames, left, right, seed], sampler f32 [steps
+              (0 = all), ddim?, eta], expected: the reference's loop (Schedule.respaced(steps)
+              .sample) replaying the noise of rng.hpp
               (x_T from stream 3 at its motion-layout index, step t's noise from stream 4
               at t * motion_size + index).
   schedule.*  the reference schedule tensors for T 1000 and the step coefficients
@@ -119,7 +120,7 @@ def denoise_case(put, name, model, layout, n, left, right, t, gen):
     put(f"case.denoise.{name}", params=np.array([n, left, right, t], np.int64))
 
 
-def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen):
+def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen, steps=0, method="ddpm", eta=0.0):
     text = torch.randn(1, model.embed_text.in_features, generator=gen)
     obj = torch.randn(1, model.embed_obj.in_features, generator=gen)
     size = layout.size
@@ -131,12 +132,14 @@ def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen):
     denoise = diffusion.texthom_denoiser(model, obj, text, *layout.masks(n, left, right))
     start = time.perf_counter()
     with torch.no_grad():
-        out = schedule.sample(denoise, x_T, noise)
+        out = schedule.respaced(steps or schedule.T).sample(denoise, x_T, noise, method=method, eta=eta)
     seconds = time.perf_counter() - start
-    print(f"  sample.{name}: T {schedule.T}, frames {n}, hands {int(left)}{int(right)}: reference {seconds:.1f} s")
+    print(f"  sample.{name}: T {schedule.T}, steps {steps or schedule.T} {method} eta {eta}, frames {n}, "
+          f"hands {int(left)}{int(right)}: reference {seconds:.1f} s")
     expected = np.where(layout.valid(n, left, right), layout.join(out), 0.0)
     put(f"case.sample.{name}", text=text[0], object=obj[0], expected=expected)
     put(f"case.sample.{name}", params=np.array([n, left, right, seed], np.int64))
+    put(f"case.sample.{name}", sampler=np.array([steps, method == "ddim", eta], np.float32))
 
 
 class Override:
@@ -206,6 +209,10 @@ def main(out_path, slow):
     sample_case(put, "small_1000", small, lay, full, 9, True, True, 11, gen)
     sample_case(put, "small_short_right", small, lay, diffusion.Schedule(T=50), 12, False, True,
                 12345678901234567, gen)
+    # Fewer steps of the 1000-step schedule: respaced DDPM, DDIM deterministic and with noise.
+    sample_case(put, "small_ddpm_25", small, lay, full, 9, True, True, 11, gen, steps=25)
+    sample_case(put, "small_ddim_10", small, lay, full, 6, False, True, 5, gen, steps=10, method="ddim")
+    sample_case(put, "small_ddim_eta", small, lay, full, 12, True, False, 99, gen, steps=37, method="ddim", eta=0.5)
 
     coefficients = torch.stack([torch.stack([*full.posterior_coefficients(t), full.posterior_std(t)])
                                 for t in range(full.T)])
