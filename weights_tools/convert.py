@@ -55,6 +55,7 @@ OBJECT_NAMES = {
     "h2o": ["book", "espresso", "lotion", "spray", "milk", "cocoa", "chips", "cappuccino"],
     "arctic": ["box", "capsulemachine", "ketchup", "laptop", "microwave", "mixer", "notebook", "phone",
                "scissors", "waffleiron"],
+    "synth": [],  # our generated data (weights_tools/synth): the catalogue comes with --objects
 }
 
 
@@ -70,20 +71,27 @@ def load_checkpoint(path):
 
 
 def read_obj(path):
-    """Vertices [V, 3] float32 and triangles [F, 3] int32 of an OBJ (polygons as fans)."""
-    vertices, triangles = [], []
+    """Vertices [V, 3] float32, triangles [F, 3] int32 (polygons as fans) and the top-part
+    labels [V] uint8 of an OBJ: vertices listed after a "g top" / "o top" line are the
+    articulated top part (None when no such group)."""
+    vertices, triangles, top, in_top, has_top = [], [], [], False, False
     with open(path) as f:
         for line in f:
             parts = line.split()
-            if parts and parts[0] == "v":
+            if parts and parts[0] in ("g", "o"):
+                in_top = parts[1:] == ["top"]
+                has_top = has_top or in_top
+            elif parts and parts[0] == "v":
                 vertices.append([float(x) for x in parts[1:4]])
+                top.append(in_top)
             elif parts and parts[0] == "f":
                 ids = [int(p.split("/")[0]) for p in parts[1:]]
                 ids = [i - 1 if i > 0 else len(vertices) + i for i in ids]
                 triangles += [[ids[0], ids[k], ids[k + 1]] for k in range(1, len(ids) - 1)]
     if not vertices or not triangles:
         raise SystemExit(f"convert: '{path}' has no vertices or no faces")
-    return np.asarray(vertices, np.float32), np.asarray(triangles, np.int32)
+    labels = np.asarray(top, np.uint8) if has_top else None
+    return np.asarray(vertices, np.float32), np.asarray(triangles, np.int32), labels
 
 
 def copy_hand_layer(writer, source):
@@ -106,7 +114,10 @@ def parse_args(argv):
     for name in CHECKPOINTS:
         p.add_argument(f"--{name}", help=f"{name}.pth (default: CHECKPOINTS/{name}.pth)")
     p.add_argument("--clip", required=True, help="CLIP ViT-B-32.pt (TorchScript) or a state_dict file")
-    p.add_argument("--vocab", required=True, help="CLIP's bpe_simple_vocab_16e6.txt.gz")
+    p.add_argument("--vocab", required=True, help="CLIP's bpe_simple_vocab_16e6.txt.gz (or one in its format)")
+    p.add_argument("--merges", default=str(clip.CLIP_N_MERGES),
+                   help="merge lines of --vocab to use: a count (CLIP's %(default)s) or 'all'")
+    p.add_argument("--manifest", help="a JSON file stored as metadata text2hoi.training.manifest")
     p.add_argument("--mano-dir", help="folder with MANO_RIGHT.pkl and MANO_LEFT.pkl")
     p.add_argument("--mano-right", help="MANO_RIGHT.pkl (overrides --mano-dir)")
     p.add_argument("--mano-left", help="MANO_LEFT.pkl (overrides --mano-dir)")
@@ -144,11 +155,15 @@ def convert(args, command):
             raise SystemExit(f"convert: --object-mesh expects NAME=FILE.obj, got '{item}'")
         meshes[name] = path
     names = args.objects.split(",") if args.objects else OBJECT_NAMES[args.dataset]
+    if not names:
+        raise SystemExit(f"convert: --dataset {args.dataset} has no built-in catalogue; pass --objects")
+    if args.merges != "all" and not args.merges.isdigit():
+        raise SystemExit(f"convert: --merges expects a count or 'all', got '{args.merges}'")
     for name in meshes:
         if name not in names:
             raise SystemExit(f"convert: --object-mesh names '{name}', which is not in the catalogue")
     inputs = [getattr(args, name) for name in CHECKPOINTS] + [args.clip, args.vocab]
-    inputs += [p for p in (args.mano_right, args.mano_left, args.hand_file) if p] + list(meshes.values())
+    inputs += [p for p in (args.mano_right, args.mano_left, args.hand_file, args.manifest) if p] + list(meshes.values())
     for path in inputs:
         if not os.path.isfile(path):
             raise SystemExit(f"convert: input '{path}' does not exist")
@@ -161,13 +176,18 @@ def convert(args, command):
     w.add_string("text2hoi.dataset.name", args.dataset)
     w.add_strings("text2hoi.objects.names", names)
     for name, path in meshes.items():
-        vertices, triangles = read_obj(path)
+        vertices, triangles, top = read_obj(path)
         w.add_tensor(f"objects.{name}.vertices", vertices, "f32")
         w.add_tensor(f"objects.{name}.triangles", triangles, "i32")
+        if top is not None:
+            w.add_tensor(f"objects.{name}.top", top.astype(np.int32), "i32")
     geometry.export(w, args.dataset)
 
     text = clip.export(w, clip.load_state_dict(args.clip), dtype=args.dtype)
-    clip.export_tokenizer(w, args.vocab)
+    clip.export_tokenizer(w, args.vocab, None if args.merges == "all" else int(args.merges))
+    if args.manifest:
+        with open(args.manifest) as f:
+            w.add_string("text2hoi.training.manifest", f.read())
     cvae.export(w, load_checkpoint(args.seq_cvae), prefix="seq_cvae", dtype=args.dtype)
     pointnet.export(w, load_checkpoint(args.pointfeat), dtype=args.dtype)
     cvae.export(w, load_checkpoint(args.contact_estimator), prefix="contact_estimator", dtype=args.dtype,

@@ -82,9 +82,12 @@ def alphabet_tokens():
 
 
 def read_bpe_file(path, n_merges=CLIP_N_MERGES):
-    """(tokens, merges) from a CLIP-format .txt.gz: merges as "a b" strings, rank order."""
+    """(tokens, merges) from a CLIP-format .txt.gz: merges as "a b" strings, rank order;
+    n_merges None takes every merge line (a vocabulary of our own, weights_tools/train/bpe.py)."""
     with gzip.open(path, "rb") as f:
         lines = f.read().decode("utf-8").split("\n")
+    if n_merges is None:
+        n_merges = len([line for line in lines[1:] if line.strip()])
     if len(lines) < 1 + n_merges:
         raise ValueError("%s has %d merge lines, expected at least %d" % (path, len(lines) - 1, n_merges))
     merges = []

@@ -141,7 +141,8 @@ def export(writer, state_dict, prefix="clip", dtype="f32", heads=None, token_con
 
 
 def export_tokenizer(writer, bpe_path, n_merges=CLIP_N_MERGES):
-    """Add CLIP's vocabulary and merges, read from a bpe_simple_vocab_16e6.txt.gz-format file."""
+    """Add CLIP's vocabulary and merges, read from a bpe_simple_vocab_16e6.txt.gz-format file
+    (n_merges None: every merge line, for a vocabulary of our own)."""
     tokens, merges = read_bpe_file(bpe_path, n_merges)
     writer.add_string("tokenizer.ggml.model", "clip")
     writer.add_strings("tokenizer.ggml.tokens", tokens)

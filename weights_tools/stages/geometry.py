@@ -1,7 +1,7 @@
 """Exporter of a dataset's object conventions (read by ObjectConvention in
 include/text2hoi/geometry.hpp). No tensors: the object geometry has no weights.
 
-    export(writer, dataset)            # "grab" | "h2o" | "arctic"
+    export(writer, dataset)            # "grab" | "h2o" | "arctic" | "synth" (our generator)
 
 Metadata:
 
@@ -10,6 +10,8 @@ Metadata:
     text2hoi.dataset.articulated      bool    the object vector has a 10th value, the angle
                                               of the top part about (0, 0, -1) (ARCTIC; its
                                               TextHOM then has 10 object features)
+    text2hoi.dataset.up_axis          string  "z" (synth only: the world's up axis)
+    text2hoi.dataset.fps              f32     30 (synth only)
 
 From the release's posing (``lib/utils/proc_output.py:54-75``, ``lib/utils/data.py:30-51``;
 RELEASE_NOTES.md section 9).
@@ -17,8 +19,12 @@ RELEASE_NOTES.md section 9).
 
 __all__ = ["CONVENTIONS", "export"]
 
-# dataset -> (object_rotation, articulated)
-CONVENTIONS = {"grab": ("transpose", False), "h2o": ("direct", False), "arctic": ("direct", True)}
+# dataset -> (object_rotation, articulated); "synth" is our generator's (weights_tools/synth)
+CONVENTIONS = {"grab": ("transpose", False), "h2o": ("direct", False), "arctic": ("direct", True),
+               "synth": ("direct", True)}
+# Facts stated only where we know them: our generator's world is z up, 30 fps.
+UP_AXIS = {"synth": "z"}
+FPS = {"synth": 30.0}
 
 
 def export(writer, dataset):
@@ -28,4 +34,8 @@ def export(writer, dataset):
     rotation, articulated = CONVENTIONS[dataset]
     writer.add_string("text2hoi.dataset.object_rotation", rotation)
     writer.add_bool("text2hoi.dataset.articulated", articulated)
+    if dataset in UP_AXIS:
+        writer.add_string("text2hoi.dataset.up_axis", UP_AXIS[dataset])
+    if dataset in FPS:
+        writer.add_f32("text2hoi.dataset.fps", FPS[dataset])
     return dict(object_rotation=rotation, articulated=articulated)

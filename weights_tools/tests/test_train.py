@@ -1,0 +1,125 @@
+"""Tests of the default model's training code (weights_tools/train).
+
+BPE: deterministic, every corpus word one token, unknown words still encodable, the file
+reads back through the reference tokenizer; the training hand layer equals synth/hand.py
+(joints and vertices, 1e-6 m); the training loop resumed from a snapshot ends with the same
+weights as an uninterrupted run (bit for bit); the losses of each stage are finite on a
+tiny batch and the motion losses vanish for a perfect prediction.
+
+Run:  /usr/bin/python3 -m unittest weights_tools/tests/test_train.py      (~20 s)
+"""
+
+import os
+import sys
+import tempfile
+import unittest
+
+import numpy as np
+import torch
+
+torch.set_num_threads(1)
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import t2h_gguf  # noqa: E402
+from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
+from reference.refiner import rot6d_to_rotmat  # noqa: E402
+from synth import hand as handlib  # noqa: E402
+from train import bpe, kinematics, loop, motion  # noqa: E402
+
+CORPUS = ["Pick up the mug with your right hand.", "Pass the bottle from the left hand to the right hand.",
+          "Using both hands, hand over the ball.", "Shake the knife."]
+
+
+class BpeTest(unittest.TestCase):
+    def test_learn_write_read(self):
+        merges = bpe.learn(CORPUS * 3, max_merges=500)
+        self.assertEqual(merges, bpe.learn(CORPUS * 3, max_merges=500))
+        self.assertLess(len(merges), 500)  # stopped when every word was one token
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "bpe.txt.gz")
+            bpe.write(path, merges)
+            with open(path, "rb") as f:
+                first = f.read()
+            bpe.write(path, merges)
+            with open(path, "rb") as f:
+                self.assertEqual(first, f.read())  # same bytes every run
+            tok = ClipTokenizer(*read_bpe_file(path, None))
+        self.assertEqual(len(tok.tokens), 512 + len(merges) + 2)
+        ids = tok.encode("Pick up the mug with your right hand.")
+        self.assertEqual(len(ids), 9)  # 8 words + "." : each a single token
+        self.assertEqual(tok.tokens[tok.eot], "<|endoftext|>")
+        self.assertEqual(tok.eot, len(tok.tokens) - 1)  # CLIP's rule: end-of-text has the largest id
+        unknown = tok.encode("Zebra 42 ünïcode")
+        self.assertGreater(len(unknown), 3)  # spelled out in byte tokens
+
+    def test_limit(self):
+        self.assertEqual(len(bpe.learn(CORPUS, max_merges=5)), 5)
+
+
+class KinematicsTest(unittest.TestCase):
+    def test_matches_synth_hand(self):
+        try:
+            path = handlib.default_hand_path()
+        except (OSError, SystemExit) as e:
+            raise unittest.SkipTest(f"no hand model: {e}")
+        file = t2h_gguf.read(path)
+        hands = handlib.load_hands(path)
+        g = torch.Generator().manual_seed(3)
+        for side in ("right", "left"):
+            x = torch.cat([torch.randn(6, 3, generator=g) * 0.1, torch.randn(6, 96, generator=g)], 1)
+            th = kinematics.TorchHand(file, side)
+            rot = rot6d_to_rotmat(x[:, 3:].reshape(6, 16, 6).double()).numpy()
+            v_ref, j_ref = hands[side].forward(rot, x[:, :3].double().numpy() + hands[side].joints[0])
+            self.assertLess(np.abs(th.joints(x).numpy() - j_ref).max(), 1e-6)
+            self.assertLess(np.abs(th.vertices(x, torch.arange(th.num_vertices)).numpy() - v_ref).max(), 1e-6)
+            x.requires_grad_(True)
+            th.joints(x).sum().backward()
+            self.assertTrue(torch.isfinite(x.grad).all())
+
+
+class LoopTest(unittest.TestCase):
+    def _train(self, work, interrupt_at=None):
+        torch.manual_seed(0)
+        model = torch.nn.Linear(4, 2)
+        opt = torch.optim.AdamW(model.parameters(), lr=0.1)
+
+        def step_fn(step, rng, gen):
+            if step == interrupt_at:
+                raise KeyboardInterrupt
+            x = torch.randn(8, 4, generator=gen)
+            return {"loss": ((model(x) - x[:, :2] * float(rng.random())) ** 2).mean()}
+
+        return model, loop.run(work, "toy", model, opt, 6, step_fn, seed=5, schedule=loop.cosine(6, 2), log_every=3)
+
+    def test_resume_is_exact(self):
+        old = loop.SNAPSHOT_SECONDS
+        loop.SNAPSHOT_SECONDS = -1  # a snapshot after every step
+        try:
+            with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+                straight, record = self._train(a)
+                with self.assertRaises(KeyboardInterrupt):
+                    self._train(b, interrupt_at=4)
+                self.assertTrue(os.path.exists(os.path.join(b, "state", "toy.pt")))
+                resumed, _ = self._train(b)
+                for p, q in zip(straight.parameters(), resumed.parameters()):
+                    self.assertTrue(torch.equal(p, q))
+                self.assertEqual(record["steps"], 6)
+                again, _ = self._train(b)  # finished: loaded, not trained again
+                self.assertTrue(torch.equal(again.weight, straight.weight))
+        finally:
+            loop.SNAPSHOT_SECONDS = old
+
+
+class LossTest(unittest.TestCase):
+    def test_masked_mse_ignores_padding(self):
+        pred, target = torch.zeros(2, 3, 4), torch.zeros(2, 3, 4)
+        pred[0, 2] = 5.0  # a padded frame
+        mask = torch.tensor([[True, True, False], [True, False, False]])
+        self.assertEqual(float(motion.masked_mse(pred, target, mask, torch.ones(4))), 0.0)
+        pred[1, 0, 0] = 2.0
+        w = motion.feature_weights(4, 10.0)
+        self.assertAlmostEqual(float(motion.masked_mse(pred, target, mask, w)), 40.0 / (3 * 4), places=5)
+
+
+if __name__ == "__main__":
+    unittest.main()

@@ -1,0 +1,1 @@
+"""Training of the embedded default model (weights_tools/train_default.py runs it all)."""

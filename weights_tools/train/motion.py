@@ -1,0 +1,108 @@
+"""Stage 4: the motion diffusion transformer (TextHOM), as architecture.md section 12:
+x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
+
+    L = L_diff + w_dm L_dm + L_ro
+    L_diff  MSE(x0_hat, x0) over present hands and the object, translations weighted
+            by w_t (metres are small next to rot6d entries, and matter more to the eye)
+    L_dm    MSE of joint-to-object-point distances (21 joints x a random subset of the
+            1024 posed points), where the ground-truth distance is below 2 cm
+    L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
+
+The object condition F = [PointNet global feature | ground-truth contact map | scale |
+centroid] (the sampled contact map replaces the ground truth at inference), the text
+feature c_text from the frozen text encoder.
+"""
+
+import torch
+
+from reference.diffusion import Schedule
+from reference.refiner import rot6d_to_rotmat, transform_object_points
+from reference.texthom import TextHOM
+
+from . import loop
+
+__all__ = ["object_condition", "build", "train", "noised_prediction", "masked_mse", "feature_weights",
+           "OBJECT_CONVENTION"]
+
+OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
+CONTACT_DISTANCE = 0.02
+
+
+def object_condition(global_feat, contact, scale, centroid):
+    """F [B, 2052] = [g | contact map | s_obj | centroid]."""
+    return torch.cat([global_feat, contact, scale[:, None], centroid], 1)
+
+
+def build(d, layers, ffn, heads, clip_dim):
+    torch.manual_seed(0)
+    return TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=d, ff_size=ffn, num_layers=layers, num_heads=heads,
+                   dropout=0.0, clip_dim=clip_dim)
+
+
+def masked_mse(pred, target, mask, weights):
+    err = ((pred - target) ** 2) * weights
+    return (err * mask[..., None]).sum() / (mask.sum() * pred.shape[-1]).clamp(min=1)
+
+
+def feature_weights(n, translation_weight):
+    w = torch.ones(n)
+    w[:3] = translation_weight
+    return w
+
+
+def noised_prediction(model, schedule, b, global_feat, gen, t_max=None):
+    """(predictions (left, right, object), t) of the model on the batch noised at random t < t_max."""
+    bsz = b["x_obj"].shape[0]
+    t = torch.randint(0, t_max or schedule.T, (bsz,), generator=gen)
+    xs = []
+    for key in ("x_lhand", "x_rhand", "x_obj"):
+        eps = torch.randn(b[key].shape, generator=gen)
+        xs.append(schedule.q_sample(b[key], t, eps))
+    feat = object_condition(global_feat[b["obj"]], b["contact"], b["scale"], b["centroid"])
+    preds = model(xs[0], xs[1], xs[2], feat, t, b["c_text"], b["valid_l"], b["valid_r"], b["valid"])
+    return preds, t
+
+
+def distance_loss(hands, preds, b, sel):
+    """L_dm and L_ro over present hands."""
+    pts, top = b["points"][:, sel], b["top"][:, sel]
+    posed_pred = transform_object_points(preds[2], pts, OBJECT_CONVENTION, top)   # [B, L, P, 3]
+    posed_gt = transform_object_points(b["x_obj"], pts, OBJECT_CONVENTION, top)
+    r_obj_pred, r_obj_gt = rot6d_to_rotmat(preds[2][..., 3:9]), rot6d_to_rotmat(b["x_obj"][..., 3:9])
+    dm, ro, n_dm, n_ro = 0.0, 0.0, 0, 0
+    for k, (side, key, mask) in enumerate((("left", "x_lhand", "valid_l"), ("right", "x_rhand", "valid_r"))):
+        m = b[mask]
+        if not bool(m.any()):
+            continue
+        j_pred, j_gt = hands[side].joints(preds[k][m]), hands[side].joints(b[key][m])   # [M, 21, 3]
+        d_pred = torch.cdist(j_pred, posed_pred[m])
+        d_gt = torch.cdist(j_gt, posed_gt[m])
+        near = d_gt < CONTACT_DISTANCE
+        dm = dm + ((d_pred - d_gt) ** 2 * near).sum()
+        n_dm += int(near.sum())
+        rel_pred = r_obj_pred[m].transpose(-1, -2) @ rot6d_to_rotmat(preds[k][m][..., 3:9])
+        rel_gt = r_obj_gt[m].transpose(-1, -2) @ rot6d_to_rotmat(b[key][m][..., 3:9])
+        ro = ro + ((rel_pred - rel_gt) ** 2).sum()
+        n_ro += int(m.sum()) * 9
+    return dm / max(n_dm, 1), ro / max(n_ro, 1)
+
+
+def train(work, model, data, global_feat, hands, steps, batch, seed, lr=3e-4, translation_weight=10.0, dm_weight=30.0,
+          points_per_step=256):
+    schedule = Schedule()
+    optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
+    w_hand, w_obj = feature_weights(99, translation_weight), feature_weights(10, translation_weight)
+
+    def step_fn(step, rng, gen):
+        b = data.batch(rng, batch)
+        preds, _ = noised_prediction(model, schedule, b, global_feat, gen)
+        diff = (masked_mse(preds[0], b["x_lhand"], b["valid_l"], w_hand) +
+                masked_mse(preds[1], b["x_rhand"], b["valid_r"], w_hand) +
+                masked_mse(preds[2], b["x_obj"], b["valid"], w_obj))
+        sel = torch.randperm(b["points"].shape[1], generator=gen)[:points_per_step]
+        dm, ro = distance_loss(hands, preds, b, sel)
+        return {"loss": diff + dm_weight * dm + ro, "diff": diff, "dm": dm, "ro": ro}
+
+    warm = max(1, steps // 50)
+    return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),
+                    log_every=25)

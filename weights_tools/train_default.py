@@ -1,0 +1,212 @@
+"""Train the embedded default model from nothing, on this machine's CPU, in one command.
+
+    /usr/bin/python3 weights_tools/train_default.py --work /tmp/t2h_train -o models/text2hoi-default.t2h.gguf
+
+Runs, each stage resumable (stop it any time and run the same command again; a finished
+stage is skipped, a running one continues from its last snapshot, to the same result):
+
+  1. data      weights_tools/synth/generate_dataset.py (procedural objects, grasps, 9 verbs x
+               right / left / both, prompts) -> WORK/data/{train,heldout}.npz
+  2. bpe       a byte-level BPE vocabulary learned from the prompts (train/bpe.py)
+  3. text      CLIP's text tower architecture on it (train/text_encoder.py)
+  4. length    the length CVAE; 5. contact: PointNet + the contact CVAE (train/cvaes.py)
+  6. motion    the diffusion transformer (train/motion.py)
+  7. refiner   the hand refiner on the diffusion model's outputs (train/refine.py)
+  8. export    the release's checkpoint files -> weights_tools/convert.py (--dataset synth)
+               with the open hand, the object catalogue (one mesh per category) and the
+               manifest (command, seed, sizes, steps, losses, timings, machine), which is
+               stored in the file's metadata (text2hoi.training.manifest) and beside it
+               (OUT.manifest.json).
+
+--size smoke trains tiny networks for a few steps on a tiny dataset (the test of this
+script); --size default is the shipped model. Networks train with torch on CPU
+(torch.set_num_threads(--threads)); install libopenblas0-openmp first (scripts/setup.sh).
+"""
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+import torch
+
+TOOLS = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, TOOLS)
+import t2h_gguf  # noqa: E402
+from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
+from reference.cvae import ContactCVAE, LengthCVAE  # noqa: E402
+from reference.pipeline import HAND_PROMPTS  # noqa: E402
+from reference.pointnet import PointNetFeat  # noqa: E402
+from synth import dataset, hand as handlib, objects  # noqa: E402
+from train import bpe, cvaes, data as datalib, kinematics, loop, motion, refine, text_encoder  # noqa: E402
+
+SIZES = {
+    # Sized for about 80 minutes on 2 cores (text 3, length 1, contact 6, motion 50, refiner 8,
+    # data 5): the diffusion transformer gets most of it.
+    "default": dict(count=10000, text_width=256, text_layers=4, embed_dim=256, text_steps=500, text_batch=128,
+                    length_steps=3000, length_batch=256, contact_steps=300, contact_batch=16,
+                    d=192, layers=4, ffn=384, heads=4, motion_steps=1800, motion_batch=32,
+                    rd=128, rlayers=2, rffn=256, refiner_steps=300, refiner_batch=8),
+    "smoke": dict(count=40, text_width=64, text_layers=1, embed_dim=32, text_steps=3, text_batch=8,
+                  length_steps=3, length_batch=8, contact_steps=3, contact_batch=2,
+                  d=32, layers=1, ffn=64, heads=2, motion_steps=3, motion_batch=4,
+                  rd=32, rlayers=1, rffn=64, refiner_steps=3, refiner_batch=2),
+}
+SHIPPED_SIZE = 3  # the catalogue's mesh of each category: a training size (objects.HELDOUT_SIZES are 2, 5)
+
+
+def catalogue_name(category):
+    return "lidded box" if category == "lidbox" else category
+
+
+def stage_data(work, size, seed):
+    out = os.path.join(work, "data")
+    if all(os.path.exists(os.path.join(out, f"{s}.npz")) for s in ("train", "heldout")):
+        loop.log("data", f"{out} exists, kept")
+    else:
+        subprocess.run([sys.executable, os.path.join(TOOLS, "synth", "generate_dataset.py"), "--seed", str(seed),
+                        "--count", str(size["count"]), "--out", out], check=True)
+    return dataset.load(os.path.join(out, "train.npz")), dataset.load(os.path.join(out, "heldout.npz"))
+
+
+def stage_bpe(work, train, catalogue, seed):
+    path = os.path.join(work, "bpe.txt.gz")
+    if not os.path.exists(path):
+        pool = text_encoder.draw_prompts(np.random.default_rng([seed, 7]), 20000, catalogue)
+        corpus = [str(t) for t in train.a["text"]] + [p[0] for p in pool] + list(HAND_PROMPTS)
+        corpus += [text_encoder.OBJECT_PROMPT.format(name) for name, _ in catalogue]
+        bpe.write(path, bpe.learn(corpus, max_merges=8000))
+    tokenizer = ClipTokenizer(*read_bpe_file(path, None))
+    loop.log("bpe", f"{len(tokenizer.tokens)} tokens")
+    return path, tokenizer
+
+
+def write_catalogue(work, train, catalogue):
+    """One OBJ per catalogue name (the top part of an articulated object as group "top")."""
+    paths = {}
+    for name, category in catalogue:
+        k = dataset.object_index(category, SHIPPED_SIZE)
+        verts, faces, part = train.object_mesh(k)
+        path = os.path.join(work, "catalogue", f"{category}.obj")
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w") as f:
+            group = None
+            for v, p in zip(verts, part):
+                g = "top" if p else "base"
+                if g != group:
+                    f.write(f"g {g}\n")
+                    group = g
+                f.write("v %.9g %.9g %.9g\n" % tuple(float(x) for x in v))
+            for a, b, c in faces:
+                f.write(f"f {a + 1} {b + 1} {c + 1}\n")
+        paths[name] = path
+    return paths
+
+
+def global_features(pointfeat, table):
+    with torch.no_grad():
+        return pointfeat.eval()(table.normalized)[:, 0, :pointfeat.global_dim]  # [K, 1024]
+
+
+def machine():
+    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(), "torch": torch.__version__, "threads": torch.get_num_threads(),
+            "blas": torch.__config__.show().split("BLAS_INFO=")[-1].split(",")[0] if "BLAS_INFO" in
+            torch.__config__.show() else "unknown"}
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--work", required=True, help="working directory (data, snapshots, checkpoints); reused on resume")
+    p.add_argument("-o", "--out", required=True, help="the weight file to write")
+    p.add_argument("--size", choices=sorted(SIZES), default="default")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
+    args = p.parse_args(argv)
+    if os.path.exists(args.out) and not args.force:
+        raise SystemExit(f"train_default: '{args.out}' exists (pass --force to replace it)")
+    torch.set_num_threads(args.threads)
+    size = SIZES[args.size]
+    work = args.work
+    os.makedirs(work, exist_ok=True)
+    t_start = time.time()
+    timings = {}
+
+    def timed(name, fn, *a, **k):
+        t = time.time()
+        out = fn(*a, **k)
+        timings[name] = round(time.time() - t, 1)
+        return out
+
+    train, heldout = timed("data", stage_data, work, size, args.seed)
+    catalogue = [(catalogue_name(c), c) for c in objects.CATEGORIES]
+    vocab, tokenizer = timed("bpe", stage_bpe, work, train, catalogue, args.seed)
+
+    clip = text_encoder.build(len(tokenizer.tokens), size["text_width"], size["text_layers"], size["embed_dim"])
+    records = {"text_encoder": timed("text_encoder", text_encoder.train, work, clip, tokenizer, catalogue,
+                                     size["text_steps"], size["text_batch"], args.seed)}
+    c_text = text_encoder.encode(clip.eval(), tokenizer, [str(t) for t in train.a["text"]])
+    data = datalib.MotionData(train, c_text)
+
+    length_model, records["seq_cvae"] = timed("seq_cvae", cvaes.train_length, work, data, size["length_steps"],
+                                              size["length_batch"], args.seed)
+    pointfeat, contact, records["contact"] = timed("contact", cvaes.train_contact, work, data, size["contact_steps"],
+                                                   size["contact_batch"], args.seed)
+    g = global_features(pointfeat, data.objects)
+
+    hand_path = handlib.default_hand_path()
+    hand_file = t2h_gguf.read(hand_path)
+    hands = {side: kinematics.TorchHand(hand_file, side) for side in ("left", "right")}
+    texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
+    records["texthom"] = timed("texthom", motion.train, work, texthom, data, g, hands, size["motion_steps"],
+                               size["motion_batch"], args.seed)
+    refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
+    records["refiner"] = timed("refiner", refine.train, work, refiner, texthom.eval(), data, g, hands,
+                               size["refiner_steps"], size["refiner_batch"], args.seed)
+
+    # Export: the release's checkpoint files, then the converter.
+    ckpt = os.path.join(work, "checkpoints")
+    os.makedirs(ckpt, exist_ok=True)
+    for name, net in (("texthom", texthom), ("refiner", refiner), ("seq_cvae", length_model),
+                      ("pointfeat", pointfeat), ("contact_estimator", contact)):
+        torch.save({"model": net.eval().state_dict()}, os.path.join(ckpt, f"{name}.pth"))
+    clip_path = os.path.join(work, "clip_text.pt")
+    torch.save(clip.state_dict(), clip_path)
+    meshes = write_catalogue(work, train, catalogue)
+    command = " ".join(["weights_tools/train_default.py"] + argv)
+    manifest = {
+        "model": "text2hoi embedded default", "command": command, "seed": args.seed, "size": args.size,
+        "sizes": size, "dataset": {"train": len(train), "heldout": len(heldout), "meta": train.meta},
+        "catalogue": {name: f"{category} size {SHIPPED_SIZE}" for name, category in catalogue},
+        "stages": {k: {kk: vv for kk, vv in r.items() if kk != "history"} | {"history": r["history"][-40:]}
+                   for k, r in records.items()},
+        "timings_s": timings, "total_s": round(time.time() - t_start, 1), "machine": machine(),
+        "date": time.strftime("%Y-%m-%d"),
+        "losses": {"motion": "L_diff (translations x10) + 30 L_dm + L_ro", "refiner":
+                   "L_simple (translations x10) + 1e3 L_penet + 0.5 L_contact", "contact": "BCE + Dice + 1e-3 KL",
+                   "length": "MSE + 1e-3 KL", "text": "hand and object lookup cross-entropy + verb + direction heads"},
+    }
+    manifest_path = os.path.join(work, "manifest.json")
+    with open(manifest_path, "w") as f:
+        json.dump(manifest, f, indent=1, sort_keys=True)
+    convert = [sys.executable, os.path.join(TOOLS, "convert.py"), "--dataset", "synth", "--checkpoints", ckpt,
+               "--clip", clip_path, "--vocab", vocab, "--merges", "all", "--hand-file", hand_path,
+               "--objects", ",".join(name for name, _ in catalogue), "--manifest", manifest_path,
+               "--name", f"text2hoi embedded default ({args.size})", "--kind", f"embedded_default.{args.size}",
+               "--dtype", "f16", "-o", args.out]
+    convert += [f"--object-mesh={name}={path}" for name, path in meshes.items()] + (["--force"] if args.force else [])
+    subprocess.run(convert, check=True)
+    with open(args.out + ".manifest.json", "w") as f:
+        json.dump(manifest, f, indent=1, sort_keys=True)
+    loop.log("export", f"wrote {args.out} ({os.path.getsize(args.out) / 1e6:.1f} MB) in {manifest['total_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
