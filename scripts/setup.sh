@@ -9,7 +9,9 @@ packages=(
   python3 python3-numpy python3-torch  # weights_tools/ and the PyTorch parity tests
   python3-regex                        # CLIP's tokenizer split (reference/clip_tokenizer.py)
   libopenblas0-openmp                  # fast BLAS for torch (the pthread variant fights its OpenMP)
-  nodejs                               # node + npm: glTF validation, later the WASM package tests
+  nodejs                               # node + npm: glTF validation, the WASM package tests
+  emscripten                           # the WebAssembly build (wasm/build.sh; 3.1.6 on Debian 12)
+  chromium                             # headless browser of the page's test (driven by playwright-core)
 )
 
 missing=()
