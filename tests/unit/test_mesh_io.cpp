@@ -1,6 +1,7 @@
-// OBJ and PLY reading: the forms real files use, and every kind of damage.
+// OBJ, PLY and GLB reading: the forms real files use, and every kind of damage.
 #include <doctest/doctest.h>
 
+#include <text2hoi/gltf.hpp>
 #include <text2hoi/mesh_io.hpp>
 
 #include <cstring>
@@ -34,6 +35,41 @@ std::string binary_square(bool big_endian) {
   put<uint8_t>(s, 4, big_endian);
   for (int32_t i : {0, 1, 2, 3}) put(s, i, big_endian);
   return s;
+}
+
+// A GLB from a JSON chunk and a BIN chunk (both padded to 4 bytes, as glTF requires).
+std::vector<uint8_t> glb(std::string json, std::string bin) {
+  while (json.size() % 4) json += ' ';
+  while (bin.size() % 4) bin += '\0';
+  std::string out;
+  put<uint32_t>(out, 0x46546C67u, false);
+  put<uint32_t>(out, 2, false);
+  put<uint32_t>(out, uint32_t(12 + 8 + json.size() + (bin.empty() ? 0 : 8 + bin.size())), false);
+  put<uint32_t>(out, uint32_t(json.size()), false);
+  put<uint32_t>(out, 0x4E4F534Au, false);
+  out += json;
+  if (!bin.empty()) {
+    put<uint32_t>(out, uint32_t(bin.size()), false);
+    put<uint32_t>(out, 0x004E4942u, false);
+    out += bin;
+  }
+  return std::vector<uint8_t>(out.begin(), out.end());
+}
+t2h::Result<t2h::TriangleMesh> parse(const std::vector<uint8_t>& b) { return t2h::parse_glb(b.data(), b.size()); }
+
+// Three float vertices then their indices as unsigned bytes: one triangle, under `nodes_json`.
+std::vector<uint8_t> triangle_glb(const std::string& nodes_json, const std::string& extra_accessor_fields = "",
+                                  const std::string& mode = "") {
+  std::string bin;
+  for (float c : {0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f}) put(bin, c, false);
+  for (uint8_t i : {0, 1, 2}) put(bin, i, false);
+  const std::string json =
+      R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],)" + nodes_json +
+      R"(,"meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1)" + mode + R"(}]}],)"
+      R"("buffers":[{"byteLength":39}],"bufferViews":[{"buffer":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":3}],)"
+      R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3")" + extra_accessor_fields + R"(},)"
+      R"({"bufferView":1,"componentType":5121,"count":3,"type":"SCALAR"}]})";
+  return glb(json, bin);
 }
 
 }  // namespace
@@ -96,5 +132,75 @@ TEST_CASE("PLY: damage is reported") {
 
 TEST_CASE("load_mesh picks the parser by extension and names the file") {
   CHECK(says(t2h::load_mesh("model.stl").status(), "unsupported mesh format"));
+  CHECK(says(t2h::load_mesh("/nonexistent/mug.glb").status(), "cannot open"));
   CHECK(says(t2h::load_mesh("/nonexistent/mug.OBJ").status(), "cannot open"));
+}
+
+TEST_CASE("GLB: our own writer's file reads back exactly") {
+  t2h::GltfScene scene;
+  t2h::GltfBody& body = scene.bodies.emplace_back();
+  body.name = "box";
+  body.positions = {0, 0, 0, 0.1f, 0, 0, 0.1f, 0.2f, 0, 0, 0.2f, 0.3f};
+  body.triangles = {0, 1, 2, 0, 2, 3};
+  t2h::Result<std::vector<uint8_t>> bytes = t2h::encode_glb(scene);
+  REQUIRE_MESSAGE(bytes, bytes.status().message());
+  t2h::Result<t2h::TriangleMesh> m = parse(*bytes);
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->vertices == body.positions);
+  CHECK(m->triangles == body.triangles);
+}
+
+TEST_CASE("GLB: node transforms (TRS, matrix, children), strips and fans") {
+  // Translation (1, 2, 3), a quarter turn about z, scale 2: (1, 0, 0) -> (1, 4, 3).
+  t2h::Result<t2h::TriangleMesh> m = parse(triangle_glb(
+      R"("nodes":[{"children":[1]},{"mesh":0,"translation":[1,2,3],"rotation":[0,0,0.70710678118,0.70710678118],"scale":[2,2,2]}])"));
+  REQUIRE_MESSAGE(m, m.status().message());
+  REQUIRE(m->vertex_count() == 3);
+  CHECK(m->vertices[3] == doctest::Approx(1.f));
+  CHECK(m->vertices[4] == doctest::Approx(4.f));
+  CHECK(m->vertices[5] == doctest::Approx(3.f));
+  CHECK(m->triangles == std::vector<uint32_t>{0, 1, 2});
+  // A column-major matrix moving x by 5, under a parent moving y by 1.
+  m = parse(triangle_glb(R"("nodes":[{"translation":[0,1,0],"children":[1]},{"mesh":0,"matrix":[1,0,0,0,0,1,0,0,0,0,1,0,5,0,0,1]}])"));
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->vertices[3] == doctest::Approx(6.f));
+  CHECK(m->vertices[4] == doctest::Approx(1.f));
+  for (const char* mode : {R"(,"mode":5)", R"(,"mode":6)"}) {
+    m = parse(triangle_glb(R"("nodes":[{"mesh":0}])", "", mode));
+    REQUIRE_MESSAGE(m, m.status().message());
+    CHECK(m->triangle_count() == 1);
+  }
+  CHECK(says(parse(triangle_glb(R"("nodes":[{"mesh":0}])", "", R"(,"mode":1)")).status(), "no triangle primitives"));
+}
+
+TEST_CASE("GLB: damage is reported") {
+  const std::vector<uint8_t> good = triangle_glb(R"("nodes":[{"mesh":0}])");
+  REQUIRE(parse(good));
+  for (size_t cut = 0; cut < good.size(); ++cut) {  // every truncation
+    const std::vector<uint8_t> part(good.begin(), good.begin() + long(cut));
+    CHECK_FALSE(parse(part));
+  }
+  std::vector<uint8_t> bad = good;
+  bad[0] = 'x';
+  CHECK(says(parse(bad).status(), "not a binary glTF"));
+  bad = good;
+  bad[4] = 1;
+  CHECK(says(parse(bad).status(), "version 1"));
+  CHECK(says(parse(glb(R"({"nodes": [)", "")).status(), "JSON at byte"));
+  CHECK(says(parse(glb("[1]", "")).status(), "not an object"));
+  const std::string deep = R"({"a":)" + std::string(100, '[') + std::string(100, ']') + "}";
+  CHECK(says(parse(glb(deep, "")).status(), "nested deeper"));
+  CHECK(says(parse(triangle_glb(R"("nodes":[{"mesh":0}])", R"(,"byteOffset":4)")).status(), "do not fit"));
+  CHECK(says(parse(triangle_glb(R"("nodes":[{"mesh":0,"children":[0]}])")).status(), "not a tree"));
+  CHECK(says(parse(triangle_glb(R"("nodes":[{"mesh":3}])")).status(), "bad 'mesh'"));
+  CHECK(says(parse(triangle_glb(R"("nodes":[{"mesh":0,"scale":[1e300,1e300,1e300]}])")).status(), "infinite"));
+  // An index past the vertices (the last index byte, before one byte of padding).
+  std::vector<uint8_t> far = good;
+  far[good.size() - 2] = 7;
+  CHECK(says(parse(far).status(), "out of range"));
+  // Data outside the file.
+  const size_t json_size = size_t(good[12]) | size_t(good[13]) << 8;
+  std::string json(reinterpret_cast<const char*>(good.data()) + 20, json_size);
+  json.replace(json.find(R"({"byteLength":39})"), 17, R"({"byteLength":39,"uri":"x.bin"})");
+  CHECK(says(parse(glb(json, std::string(39, '\0'))).status(), "outside the GLB's BIN chunk"));
 }
