@@ -5,16 +5,14 @@
 
 Rows: poses (rest, fist, pinch); columns: views (palm, back, thumb side, three-quarter).
 Posed with the PyTorch reference layer (weights_tools/reference/mano.py); drawn by a
-small numpy z-buffer rasteriser (orthographic, smooth-shaded), written as PNG with zlib:
-no matplotlib or PIL needed. Poses are axis-angle in the rest frame of
+the tools' numpy rasteriser (synth/render.py, orthographic here), written as PNG with
+zlib: no matplotlib or PIL needed. Poses are axis-angle in the rest frame of
 build_open_hand.py (fingers -x, palm -y, thumb +z); see ``poses``.
 """
 
 import argparse
 import os
-import struct
 import sys
-import zlib
 
 import numpy as np
 import torch
@@ -25,8 +23,10 @@ sys.path.insert(0, os.path.dirname(HERE))
 import build_open_hand  # noqa: E402
 import t2h_gguf  # noqa: E402
 from reference.mano import ManoLayer  # noqa: E402
+from synth.render import render, write_png  # noqa: E402
 
-__all__ = ["flexion_axes", "poses", "rasterise", "write_png", "main"]
+__all__ = ["flexion_axes", "poses", "main"]
+SKIN = (224 / 255, 172 / 255, 140 / 255)
 
 def flexion_axes(model):
     """Unit flexion axis of each finger joint [J, 3]: bone x palm normal, so that +angle
@@ -111,68 +111,6 @@ def _views(fingers):
     }
 
 
-def rasterise(vertices, faces, view, size, extent, centre):
-    """Smooth-shaded grey image [size, size, 3] uint8 of a mesh seen along ``view``."""
-    p = (vertices - centre) @ view.T
-    scale = (size - 1) / (2 * extent)
-    sx = p[:, 0] * scale + size / 2
-    sy = size / 2 - p[:, 1] * scale
-    depth = p[:, 2]
-    tri = vertices[faces]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    vn = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], fn)
-    vn /= np.linalg.norm(vn, axis=1, keepdims=True) + 1e-30
-    vn = vn @ view.T
-    zbuf = np.full((size, size), -np.inf)
-    nbuf = np.zeros((size, size, 3))
-    for a, b, c in faces:
-        xs, ys = sx[[a, b, c]], sy[[a, b, c]]
-        x0, x1 = max(int(np.floor(xs.min())), 0), min(int(np.ceil(xs.max())), size - 1)
-        y0, y1 = max(int(np.floor(ys.min())), 0), min(int(np.ceil(ys.max())), size - 1)
-        if x0 > x1 or y0 > y1:
-            continue
-        area = (xs[1] - xs[0]) * (ys[2] - ys[0]) - (xs[2] - xs[0]) * (ys[1] - ys[0])
-        if abs(area) < 1e-12:
-            continue
-        gx, gy = np.meshgrid(np.arange(x0, x1 + 1) + 0.5, np.arange(y0, y1 + 1) + 0.5)
-        w0 = ((xs[1] - gx) * (ys[2] - gy) - (xs[2] - gx) * (ys[1] - gy)) / area
-        w1 = ((xs[2] - gx) * (ys[0] - gy) - (xs[0] - gx) * (ys[2] - gy)) / area
-        w2 = 1 - w0 - w1
-        inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-        if not inside.any():
-            continue
-        z = w0 * depth[a] + w1 * depth[b] + w2 * depth[c]
-        sub = zbuf[y0:y1 + 1, x0:x1 + 1]
-        closer = inside & (z > sub)
-        sub[closer] = z[closer]
-        n = w0[..., None] * vn[a] + w1[..., None] * vn[b] + w2[..., None] * vn[c]
-        nbuf[y0:y1 + 1, x0:x1 + 1][closer] = n[closer]
-    hit = np.isfinite(zbuf)
-    n = nbuf / (np.linalg.norm(nbuf, axis=2, keepdims=True) + 1e-30)
-    light = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
-    diffuse = np.clip(n @ light, 0, 1)
-    spec = np.clip(n @ (light + [0, 0, 1]) / np.linalg.norm(light + [0, 0, 1]), 0, 1) ** 30
-    skin = np.array([224, 172, 140]) / 255.0
-    colour = skin * (0.25 + 0.75 * diffuse[..., None]) + 0.15 * spec[..., None]
-    image = np.where(hit[..., None], colour, np.array([1.0, 1.0, 1.0]))
-    return (np.clip(image, 0, 1) * 255).astype(np.uint8)
-
-
-def write_png(path, image):
-    """An RGB uint8 image [H, W, 3] as PNG."""
-    h, w, _ = image.shape
-    raw = b"".join(b"\x00" + image[y].tobytes() for y in range(h))
-
-    def chunk(kind, data):
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
-    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-    png += chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
-    with open(path, "wb") as f:
-        f.write(png)
-
-
 def _load(path, side):
     f = t2h_gguf.read(path)
     prefix = f"hand.{side}."
@@ -212,7 +150,8 @@ def main(argv=None):
         v = verts[0].double().numpy()
         centre = (v.max(0) + v.min(0)) / 2
         extent = 0.55 * (v.max(0) - v.min(0)).max()
-        rows.append(np.concatenate([rasterise(v, model["f"], view, args.size, extent, centre) for view in views.values()], 1))
+        rows.append(np.concatenate([render([(v, model["f"], SKIN)], eye=centre + view[2], target=centre, up=view[1],
+                                           size=(args.size, args.size), extent=extent) for view in views.values()], 1))
         print(f"{name}: drawn")
     write_png(args.out, np.concatenate(rows, 0))
     print(f"wrote {args.out}: rows {', '.join(named)}; columns {', '.join(views)}")

@@ -3,9 +3,10 @@
     img = render([(verts, faces, (0.8, 0.6, 0.5))], eye=(0.3, -0.5, 0.4), target=(0, 0, 0.05))
     write_png("frame.png", tile([img, img2], columns=2))
 
-Perspective camera, z-buffer, Lambert shading from a light at the camera plus ambient,
-flat per triangle. Triangles are filled by testing the pixels of their bounding box
-(a Python loop over triangles: fine for a few frames of ~10k triangles).
+Perspective or orthographic camera, z-buffer, smooth shading from a light at the camera
+plus ambient. Triangles are filled by testing the pixels of their bounding box (a Python
+loop over triangles: fine for a few frames of ~10k triangles). One rasteriser for every
+picture the tools draw (open_hand/render_open_hand.py uses it too).
 """
 
 import struct
@@ -25,8 +26,12 @@ def _look_at(eye, target, up):
     return np.stack([r, u, -f])  # rows: camera x, y, z (looking along -z)
 
 
-def render(meshes, eye, target, up=(0, 0, 1), fov_deg=40.0, size=(400, 400), background=(1.0, 1.0, 1.0)):
-    """RGB uint8 image [H, W, 3] of ``meshes``: (vertices [V,3], faces [F,3], rgb) tuples."""
+def render(meshes, eye, target, up=(0, 0, 1), fov_deg=40.0, size=(400, 400), background=(1.0, 1.0, 1.0), extent=None):
+    """RGB uint8 image [H, W, 3] of ``meshes``: (vertices [V,3], faces [F,3], rgb) tuples.
+
+    Perspective with ``fov_deg``, or orthographic when ``extent`` (half the image height,
+    in scene units) is given. Smooth shading: area-weighted vertex normals interpolated
+    per pixel, a headlight (diffuse + a little specular) plus ambient."""
     w, h = size
     rot = _look_at(eye, target, up)
     eye = np.asarray(eye, float)
@@ -35,15 +40,20 @@ def render(meshes, eye, target, up=(0, 0, 1), fov_deg=40.0, size=(400, 400), bac
     color[:] = background
     depth = np.full((h, w), np.inf)
     for verts, faces, rgb in meshes:
-        cam = (np.asarray(verts, float) - eye) @ rot.T
+        verts, faces = np.asarray(verts, float), np.asarray(faces, np.int64)
+        cam = (verts - eye) @ rot.T
         z = -cam[:, 2]
-        px = np.stack([w / 2 + focal * cam[:, 0] / z, h / 2 - focal * cam[:, 1] / z], 1)
+        if extent is None:
+            px = np.stack([w / 2 + focal * cam[:, 0] / z, h / 2 - focal * cam[:, 1] / z], 1)
+        else:
+            scale = 0.5 * h / extent
+            px = np.stack([w / 2 + scale * cam[:, 0], h / 2 - scale * cam[:, 1]], 1)
         tri = cam[faces]
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-20)
-        view = -tri.mean(1)
-        view /= np.linalg.norm(view, axis=1, keepdims=True)
-        shade = 0.25 + 0.75 * np.abs((n * view).sum(1))
+        normals = np.zeros_like(cam)
+        face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        for k in range(3):
+            np.add.at(normals, faces[:, k], face_n)
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-20)
         rgb = np.asarray(rgb, float)
         for t in np.flatnonzero((z[faces] > 1e-3).all(1)):
             a, b, c = px[faces[t]]
@@ -62,11 +72,15 @@ def render(meshes, eye, target, up=(0, 0, 1), fov_deg=40.0, size=(400, 400), bac
             if not inside.any():
                 continue
             zt = z[faces[t]]
-            zz = 1.0 / (w0 / zt[0] + w1 / zt[1] + w2 / zt[2])
+            zz = 1.0 / (w0 / zt[0] + w1 / zt[1] + w2 / zt[2]) if extent is None else w0 * zt[0] + w1 * zt[1] + w2 * zt[2]
             sub = depth[y0:y1 + 1, x0:x1 + 1]
             hit = inside & (zz < sub)
             sub[hit] = zz[hit]
-            color[y0:y1 + 1, x0:x1 + 1][hit] = rgb * shade[t]
+            nt = normals[faces[t]]
+            n = w0[..., None] * nt[0] + w1[..., None] * nt[1] + w2[..., None] * nt[2]
+            facing = np.abs(n[..., 2]) / np.maximum(np.linalg.norm(n, axis=-1), 1e-20)  # the camera looks along -z
+            shade = rgb * (0.25 + 0.7 * facing[..., None]) + 0.12 * facing[..., None] ** 30
+            color[y0:y1 + 1, x0:x1 + 1][hit] = shade[hit]
     return (np.clip(color, 0, 1) * 255).astype(np.uint8)
 
 
