@@ -14,7 +14,7 @@ import zlib
 
 import numpy as np
 
-__all__ = ["render", "write_png", "tile", "label"]
+__all__ = ["render", "write_png", "tile", "label", "interaction_frames", "sequence_frames"]
 
 
 def _look_at(eye, target, up):
@@ -26,12 +26,15 @@ def _look_at(eye, target, up):
     return np.stack([r, u, -f])  # rows: camera x, y, z (looking along -z)
 
 
+_LIGHT = np.array([0.3, 0.6, 0.75]) / np.linalg.norm([0.3, 0.6, 0.75])  # camera frame: above, right, front
+
+
 def render(meshes, eye, target, up=(0, 0, 1), fov_deg=40.0, size=(400, 400), background=(1.0, 1.0, 1.0), extent=None):
     """RGB uint8 image [H, W, 3] of ``meshes``: (vertices [V,3], faces [F,3], rgb) tuples.
 
     Perspective with ``fov_deg``, or orthographic when ``extent`` (half the image height,
     in scene units) is given. Smooth shading: area-weighted vertex normals interpolated
-    per pixel, a headlight (diffuse + a little specular) plus ambient."""
+    per pixel, a light above and beside the camera (diffuse + a little specular) plus ambient."""
     w, h = size
     rot = _look_at(eye, target, up)
     eye = np.asarray(eye, float)
@@ -78,8 +81,10 @@ def render(meshes, eye, target, up=(0, 0, 1), fov_deg=40.0, size=(400, 400), bac
             sub[hit] = zz[hit]
             nt = normals[faces[t]]
             n = w0[..., None] * nt[0] + w1[..., None] * nt[1] + w2[..., None] * nt[2]
-            facing = np.abs(n[..., 2]) / np.maximum(np.linalg.norm(n, axis=-1), 1e-20)  # the camera looks along -z
-            shade = rgb * (0.25 + 0.7 * facing[..., None]) + 0.12 * facing[..., None] ** 30
+            n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-20)
+            diffuse = np.abs(n @ _LIGHT)  # two-sided: open meshes show their inside lit too
+            facing = np.abs(n[..., 2])    # the camera looks along -z
+            shade = rgb * (0.3 + 0.7 * diffuse[..., None]) + 0.12 * facing[..., None] ** 30
             color[y0:y1 + 1, x0:x1 + 1][hit] = shade[hit]
     return (np.clip(color, 0, 1) * 255).astype(np.uint8)
 
@@ -143,28 +148,32 @@ def _rot6d_to_rotmat(x):
     return rot6d_to_rotmat(torch.as_tensor(np.asarray(x, dtype=np.float64))).numpy()
 
 
-def sequence_frames(data, i, hands, frames=6, size=(240, 240), follow=True):
-    """Images of ``frames`` evenly spaced frames of sequence ``i`` of a loaded split
-    (synth.dataset.Dataset), posed from the stored vectors; ``hands``: hand.load_hands()."""
-    verts, faces, part = data.object_mesh(int(data.a["object_index"][i]))
-    x_obj = data.frames(i, "x_obj")
+def interaction_frames(mesh, x_obj, x_hands, hands, frames=6, size=(240, 240), follow=True, rotation="direct"):
+    """Images of ``frames`` evenly spaced frames of an interaction on a table: the object
+    ``mesh`` = (vertices, faces, top-part labels) posed by x_obj [L, 9 | 10] (p' = R p + t,
+    or R^T with rotation "transpose"; the top part first turned by the angle), hands
+    {side: x [L, 99]} posed by ``hands`` (hand.load_hands()). Frame numbers drawn in."""
+    verts, faces, part = mesh
+    x_obj = np.asarray(x_obj, dtype=np.float64)
     length = len(x_obj)
     obj_rot = _rot6d_to_rotmat(x_obj[:, 3:9])
+    if rotation == "transpose":
+        obj_rot = np.swapaxes(obj_rot, 1, 2)
     table = (np.array([[-0.4, -0.5, -0.001], [0.4, -0.5, -0.001], [0.4, 0.45, -0.001], [-0.4, 0.45, -0.001]]),
              np.array([[0, 1, 2], [0, 2, 3]]), (0.85, 0.85, 0.8))
     out = []
     for f in np.linspace(0, length - 1, frames).astype(int):
-        v = verts.astype(np.float64)
-        if part.any():
+        v = np.asarray(verts, dtype=np.float64)
+        if part is not None and np.any(part) and x_obj.shape[1] > 9:
             c, s = np.cos(x_obj[f, 9]), np.sin(x_obj[f, 9])
             lid = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
             v = v.copy()
             v[part == 1] = v[part == 1] @ lid.T
         meshes = [(v @ obj_rot[f].T + x_obj[f, :3], faces, (0.55, 0.7, 0.9)), table]
-        for side, key, rgb in (("right", "x_rhand", (0.9, 0.7, 0.6)), ("left", "x_lhand", (0.85, 0.75, 0.5))):
-            x = data.frames(i, key)
-            if x is None:
+        for side, rgb in (("right", (0.9, 0.7, 0.6)), ("left", (0.85, 0.75, 0.5))):
+            if side not in x_hands:
                 continue
+            x = np.asarray(x_hands[side], dtype=np.float64)
             h = hands[side]
             rot = _rot6d_to_rotmat(x[f, 3:].reshape(16, 6))
             hv, _ = h.forward(rot[None], (x[f, :3] + h.joints[0])[None])
@@ -174,3 +183,11 @@ def sequence_frames(data, i, hands, frames=6, size=(240, 240), follow=True):
         label(img, f"{f}")
         out.append(img)
     return out
+
+
+def sequence_frames(data, i, hands, frames=6, size=(240, 240), follow=True):
+    """interaction_frames of sequence ``i`` of a loaded split (synth.dataset.Dataset)."""
+    mesh = data.object_mesh(int(data.a["object_index"][i]))
+    x_hands = {side: data.frames(i, key) for side, key in (("right", "x_rhand"), ("left", "x_lhand"))}
+    return interaction_frames(mesh, data.frames(i, "x_obj"), {s: x for s, x in x_hands.items() if x is not None}, hands,
+                              frames, size, follow)
