@@ -25,6 +25,7 @@ An existing output is kept unless --force; a failed conversion leaves it untouch
 """
 
 import argparse
+import json
 import os
 import sys
 
@@ -186,8 +187,8 @@ def convert(args, command):
     text = clip.export(w, clip.load_state_dict(args.clip), dtype=args.dtype)
     clip.export_tokenizer(w, args.vocab, None if args.merges == "all" else int(args.merges))
     if args.manifest:
-        with open(args.manifest) as f:
-            w.add_string("text2hoi.training.manifest", f.read())
+        with open(args.manifest) as f:  # stored as one compact line of JSON
+            w.add_string("text2hoi.training.manifest", json.dumps(json.load(f), sort_keys=True, separators=(",", ":")))
     cvae.export(w, load_checkpoint(args.seq_cvae), prefix="seq_cvae", dtype=args.dtype)
     pointnet.export(w, load_checkpoint(args.pointfeat), dtype=args.dtype)
     cvae.export(w, load_checkpoint(args.contact_estimator), prefix="contact_estimator", dtype=args.dtype,
