@@ -24,6 +24,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -376,8 +377,11 @@ class GlbReader {
  private:
   static Status error(const std::string& why) { return Status(StatusCode::format_error, "GLB: " + why); }
 
-  static bool index(const JsonValue& v, size_t limit, size_t& out) {
-    if (!v.is_number() || !(v.number >= 0) || v.number != std::floor(v.number) || v.number >= double(limit)) return false;
+  // `limit` is 64-bit so that the 2^32 and 2^52 bounds below hold where size_t is 32-bit (WASM).
+  static bool index(const JsonValue& v, uint64_t limit, size_t& out) {
+    if (!v.is_number() || !(v.number >= 0) || v.number != std::floor(v.number) || v.number >= double(limit) ||
+        v.number > double(std::numeric_limits<size_t>::max()))
+      return false;
     out = static_cast<size_t>(v.number);
     return true;
   }
@@ -394,7 +398,7 @@ class GlbReader {
   static bool count(const JsonValue& object, const char* key, size_t& out, size_t fallback) {
     const JsonValue* v = object.find(key);
     if (!v) return out = fallback, true;
-    return index(*v, size_t(1) << 52, out);
+    return index(*v, uint64_t(1) << 52, out);
   }
   static bool numbers(const JsonValue* v, size_t n, double* out) {
     if (!v->is_array() || v->items.size() != n) return false;
@@ -512,14 +516,14 @@ class GlbReader {
     const JsonValue* attributes = prim.find("attributes");
     const JsonValue* position = attributes ? attributes->find("POSITION") : nullptr;
     size_t pa = 0;
-    if (!position || !index(*position, size_t(1) << 32, pa)) return error("no POSITION attribute");
+    if (!position || !index(*position, uint64_t(1) << 32, pa)) return error("no POSITION attribute");
     std::vector<double> positions, ids;
     if (Status s = accessor(pa, "VEC3", false, positions); !s) return s;
     const size_t vertices = positions.size() / 3, first = mesh.vertex_count();
     if (first + vertices > max_mesh_vertices) return error("more than " + std::to_string(max_mesh_vertices) + " vertices");
     if (const JsonValue* ind = prim.find("indices")) {
       size_t ia = 0;
-      if (!index(*ind, size_t(1) << 32, ia)) return error("bad 'indices'");
+      if (!index(*ind, uint64_t(1) << 32, ia)) return error("bad 'indices'");
       if (Status s = accessor(ia, "SCALAR", true, ids); !s) return s;
     } else {
       for (size_t i = 0; i < vertices; ++i) ids.push_back(double(i));
