@@ -28,11 +28,12 @@ else
   DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-# npm packages, pinned by each folder's package-lock.json: the node-side tests, and the
-# MIT hand mesh the open hand model is built from. A folder is reinstalled only when its
-# lock file is newer than the installed tree.
+# npm packages, pinned by each folder's package-lock.json: the node-side tests, the
+# MIT hand mesh the open hand model is built from, and the page's three.js and its test's
+# playwright-core (web/). A folder is reinstalled only when its lock file is newer than
+# the installed tree.
 root=$(cd "$(dirname "$0")/.." && pwd)
-for folder in tests/node weights_tools/open_hand; do
+for folder in tests/node weights_tools/open_hand web; do
   cd "$root/$folder"
   if [ ! -d node_modules ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then
     npm ci --no-audit --no-fund --loglevel=error

@@ -174,3 +174,8 @@ if(T2H_BUILD_EXAMPLES)
     "-DCOMMAND=$<TARGET_FILE:text2hoi_cli>;inspect;${PROJECT_SOURCE_DIR}/CMakeLists.txt" -DEXPECT_CODE=1
     "-DEXPECT_REGEX=CMakeLists.txt.*not a GGUF weight file" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
 endif()
+
+# The WebAssembly build, the npm package and the page (wasm/, web/): the plain build only.
+if(T2H_PARITY_TESTS AND T2H_BUILD_EXAMPLES AND NOT T2H_SANITIZE)
+  include(${PROJECT_SOURCE_DIR}/wasm/test/tests.cmake)
+endif()

@@ -1,0 +1,117 @@
+// Types of the text2hoi package (index.js). Units: metres in the model's frame, 30 frames
+// per second unless Model.info.fps says otherwise; per-frame arrays are row-major with the
+// frame first, as in the C++ API (include/text2hoi/pipeline.hpp).
+
+export type HandType = 'left' | 'right' | 'both';
+
+/** A library failure; `code` is its status name. */
+export class Text2HOIError extends Error {
+  readonly code: 'invalid argument' | 'I/O error' | 'format error' | 'unsupported' | 'not found' | 'cancelled' | 'out of memory';
+}
+
+export interface InitOptions {
+  /** The .wasm bytes, when dist/text2hoi.wasm cannot be fetched or read where it lies. */
+  wasmBinary?: ArrayBuffer | Uint8Array;
+}
+
+export interface MeshInput {
+  /** A catalogue name to report (optional with a mesh). */
+  name?: string;
+  /** [V * 3] metres, the model's frame. */
+  vertices: Float32Array;
+  /** [F * 3] indices into the vertices. */
+  triangles: Uint32Array;
+  /** Articulated models: [V], nonzero on the top part. */
+  top?: Uint8Array;
+}
+
+export interface GenerateOptions {
+  text: string;
+  /** A catalogue name, or a mesh; absent: chosen from the text among the catalogue's names. */
+  object?: string | { name: string } | MeshInput;
+  /** Same seed, same result (on every platform). Default 0. */
+  seed?: number | bigint;
+  /** Diffusion steps: 0 (default) = the schedule's all (1000); 2 … T run the respaced process. */
+  steps?: number;
+  sampler?: 'ddpm' | 'ddim';
+  /** DDIM's noise, 0 … 1 (default 0). */
+  ddimEta?: number;
+  /** Overrides the hand type predicted from the text. */
+  hand?: HandType;
+  /** 0 (default) = predicted from the text; else 1 … info.maxFrames. */
+  frames?: number;
+  /** Run the hand refiner (default true). */
+  refine?: boolean;
+  /** After every diffusion step; return false to cancel (a Text2HOIError with code 'cancelled'). */
+  onProgress?: (done: number, total: number) => boolean | void;
+}
+
+export interface HandResult {
+  /** [frames * paramCount] refined hand vectors [t (3) | rot6d × 16]. */
+  params: Float32Array;
+  /** [frames * paramCount] the sampler's, before the refiner. */
+  coarse: Float32Array;
+  /** [frames * vertexCount * 3] metres. */
+  vertices: Float32Array;
+  /** [frames * jointCount * 3] metres (MANO: 21 joints). */
+  joints: Float32Array;
+  paramCount: number;
+  vertexCount: number;
+  jointCount: number;
+}
+
+export interface Timings {
+  text: number; object: number; diffusion: number; hands: number; refiner: number; total: number;
+}
+
+export class Generation {
+  readonly handType: HandType;
+  /** The catalogue name used ('' for a mesh given without one). */
+  readonly objectName: string;
+  readonly frames: number;
+  readonly fps: number;
+  readonly left: HandResult | null;
+  readonly right: HandResult | null;
+  /** params [frames * paramCount] object vectors [t | rot6d | angle if articulated]; points [N * 3] sampled, object frame. */
+  readonly object: { params: Float32Array; paramCount: number; points: Float32Array };
+  /** Per object point: probability [N] and contact [N] (1 or 0). */
+  readonly contact: { probability: Float32Array; contact: Float32Array };
+  /** CLIP's text feature. */
+  readonly textFeature: Float32Array;
+  /** Milliseconds per stage. */
+  readonly timings: Timings;
+  /** The animated GLB (hands, object, contact heat colours), glTF's +Y up. */
+  toGLB(): Uint8Array;
+  /** Every per-frame value as JSON. */
+  toJSON(): string;
+  /** Frees the native memory now (otherwise when garbage collected). */
+  dispose(): void;
+}
+
+export interface ModelInfo {
+  name: string;
+  maxFrames: number;
+  fps: number;
+  /** The full schedule's steps (1000 for the release). */
+  diffusionSteps: number;
+  /** 'z' or 'y': the up axis of the model's frame (the GLB is always +Y up). */
+  upAxis: string;
+  articulated: boolean;
+  /** The catalogue's object names. */
+  objects: string[];
+}
+
+export class Model {
+  readonly info: ModelInfo;
+  objectMesh(name: string): { vertices: Float32Array; triangles: Uint32Array; top?: Uint8Array };
+  handFaces(side: 'right' | 'left'): Uint32Array;
+  /** Runs the whole generation synchronously (use a Web Worker in a page). */
+  generate(options: GenerateOptions): Generation;
+  dispose(): void;
+}
+
+export function init(options?: InitOptions): Promise<unknown>;
+/** Loads a weight file from its bytes (copied once into the WebAssembly heap). */
+export function loadModel(bytes: Uint8Array | ArrayBuffer, options?: InitOptions): Promise<Model>;
+/** OBJ, PLY or GLB bytes → a mesh. */
+export function parseMesh(bytes: Uint8Array | ArrayBuffer, format: 'obj' | 'ply' | 'glb'): Promise<{ vertices: Float32Array; triangles: Uint32Array }>;

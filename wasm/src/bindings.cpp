@@ -1,0 +1,275 @@
+// wasm/src/bindings.cpp — the embind surface of the WebAssembly build, over the C++ API
+// (t2h::Model, include/text2hoi/pipeline.hpp). wasm/index.js wraps it: it checks the
+// JavaScript types, turns the {error} objects below into exceptions and owns the handles.
+//
+// Nothing throws here (built with -fno-exceptions): every fallible call returns either
+// {value: ...} or {error: {code, message}} with the library's Status text. Arrays handed to
+// JavaScript are copies it owns (one per result), so they survive memory growth and the
+// native objects' deletion.
+#include <emscripten/bind.h>
+#include <emscripten/val.h>
+
+#include <cstdint>
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <text2hoi.hpp>
+#include <text2hoi/export.hpp>
+
+namespace {
+
+using emscripten::val;
+
+val failure(const std::string& code, const std::string& message) {
+  val error = val::object();
+  error.set("code", code);
+  error.set("message", message);
+  val out = val::object();
+  out.set("error", error);
+  return out;
+}
+
+val failure(const t2h::Status& s) { return failure(t2h::status_code_name(s.code()), s.message()); }
+
+val success(const val& value) {
+  val out = val::object();
+  out.set("value", value);
+  return out;
+}
+
+// A JavaScript-owned copy of n values of type T (Float32Array, Uint32Array, Uint8Array).
+template <class T>
+val js_copy(const char* array_type, const T* data, size_t n) {
+  return val::global(array_type).new_(val(emscripten::typed_memory_view(n, data)));
+}
+
+// The bytes of a JavaScript typed array copied once into `out` (in the WASM heap).
+template <class T>
+void copy_in(const val& array, std::vector<T>& out) {
+  out.resize(array["length"].as<size_t>());
+  val(emscripten::typed_memory_view(out.size(), out.data())).call<void>("set", array);
+}
+
+// 64-byte aligned bytes, so the file's 64-byte aligned tensors are float views in place.
+struct AlignedBytes {
+  void operator()(uint8_t* p) const { std::free(p); }
+};
+
+val mesh_value(const t2h::TriangleMesh& mesh) {
+  val out = val::object();
+  out.set("vertices", js_copy("Float32Array", mesh.vertices.data(), mesh.vertices.size()));
+  out.set("triangles", js_copy("Uint32Array", mesh.triangles.data(), mesh.triangles.size()));
+  return out;
+}
+
+val hand_value(const t2h::HandMotion& hand) {
+  if (!hand.present) return val::null();
+  val out = val::object();
+  out.set("params", js_copy("Float32Array", hand.params.data(), hand.params.values().size()));
+  out.set("coarse", js_copy("Float32Array", hand.coarse.data(), hand.coarse.values().size()));
+  out.set("vertices", js_copy("Float32Array", hand.vertices.data(), hand.vertices.values().size()));
+  out.set("joints", js_copy("Float32Array", hand.joints.data(), hand.joints.values().size()));
+  out.set("paramCount", static_cast<double>(hand.params.cols()));
+  out.set("vertexCount", static_cast<double>(hand.vertices.shape()[1]));
+  out.set("jointCount", static_cast<double>(hand.joints.shape()[1]));
+  return out;
+}
+
+class WasmModel;
+
+class WasmGeneration {
+ public:
+  // Everything the generation holds, as JavaScript values (copies).
+  val result() const {
+    const t2h::Generation& g = result_;
+    val out = val::object();
+    out.set("handType", std::string(t2h::hand_type_name(g.hand_type)));
+    out.set("objectName", g.object_name);
+    out.set("frames", static_cast<double>(g.frames));
+    out.set("left", hand_value(g.left));
+    out.set("right", hand_value(g.right));
+    val object = val::object();
+    object.set("params", js_copy("Float32Array", g.object_params.data(), g.object_params.values().size()));
+    object.set("paramCount", static_cast<double>(g.object_params.cols()));
+    object.set("points", js_copy("Float32Array", g.object_points.data(), g.object_points.values().size()));
+    out.set("object", object);
+    val contact = val::object();
+    contact.set("probability", js_copy("Float32Array", g.contact_probability.data(), g.contact_probability.values().size()));
+    contact.set("contact", js_copy("Float32Array", g.contact.data(), g.contact.values().size()));
+    out.set("contact", contact);
+    out.set("textFeature", js_copy("Float32Array", g.text_feature.data(), g.text_feature.values().size()));
+    val timings = val::object();
+    timings.set("text", g.timings.text);
+    timings.set("object", g.timings.object);
+    timings.set("diffusion", g.timings.diffusion);
+    timings.set("hands", g.timings.hands);
+    timings.set("refiner", g.timings.refiner);
+    timings.set("total", g.timings.total);
+    out.set("timings", timings);
+    return out;
+  }
+
+  val glb() const;
+  std::string json() const;
+
+ private:
+  friend class WasmModel;
+  const WasmModel* model_ = nullptr;
+  t2h::Generation result_;
+  t2h::TriangleMesh mesh_;  // the caller's mesh, when one was given
+  std::vector<uint8_t> vertex_top_;
+  std::string prompt_;
+  uint64_t seed_ = 0;
+
+  t2h::ObjectInput object() const {
+    t2h::ObjectInput o;
+    o.name = result_.object_name;
+    if (!mesh_.vertices.empty()) o.mesh = &mesh_;
+    if (!vertex_top_.empty()) o.vertex_top = vertex_top_.data();
+    return o;
+  }
+};
+
+class WasmModel {
+ public:
+  // Copies the weight file once into the heap; the Model reads that copy in place.
+  val load(const val& bytes) {
+    const size_t n = bytes["length"].as<size_t>();
+    bytes_.reset(static_cast<uint8_t*>(std::aligned_alloc(64, (n + 63) / 64 * 64)));
+    if (!bytes_) return failure("out of memory", "no room for a weight file of " + std::to_string(n) + " bytes");
+    val(emscripten::typed_memory_view(n, bytes_.get())).call<void>("set", bytes);
+    t2h::Result<t2h::Model> model = t2h::Model::from_bytes(bytes_.get(), n);
+    if (!model) return failure(model.status());
+    t2h::Result<std::string> name = model->file().get_string("general.name");
+    if (!name) return failure(name.status());
+    const t2h::WeightFile& file = model->file();
+    t2h::Result<std::string> up =
+        file.find_meta("text2hoi.dataset.up_axis") ? file.get_string("text2hoi.dataset.up_axis") : t2h::Result<std::string>(std::string("y"));
+    if (!up) return failure(up.status());
+    model_.emplace(std::move(*model));
+    name_ = std::move(*name);
+    up_axis_ = std::move(*up);
+    return success(val::undefined());
+  }
+
+  val info() const {
+    const t2h::Pipeline& p = model_->pipeline();
+    val objects = val::array();
+    for (const std::string& name : p.object_names()) objects.call<void>("push", name);
+    val out = val::object();
+    out.set("name", name_);
+    out.set("maxFrames", static_cast<double>(p.max_frames()));
+    out.set("fps", p.fps());
+    out.set("diffusionSteps", static_cast<double>(p.schedule().steps()));
+    out.set("upAxis", up_axis_);
+    out.set("articulated", p.object_convention().articulated);
+    out.set("objects", objects);
+    return out;
+  }
+
+  val object_mesh(const std::string& name) const {
+    t2h::Result<const t2h::Pipeline::CatalogueObject*> o = model_->pipeline().catalogue_object(name);
+    if (!o) return failure(o.status());
+    val mesh = mesh_value((*o)->mesh);
+    if (!(*o)->vertex_top.empty()) mesh.set("top", js_copy("Uint8Array", (*o)->vertex_top.data(), (*o)->vertex_top.size()));
+    return success(mesh);
+  }
+
+  val hand_faces(bool right) const {
+    const std::vector<int64_t>& faces = model_->pipeline().hand_layer(right).faces();
+    const std::vector<uint32_t> narrow(faces.begin(), faces.end());
+    return js_copy("Uint32Array", narrow.data(), narrow.size());
+  }
+
+  // `o` is index.js's checked options: text, objectName, vertices/triangles/top (typed
+  // arrays or null), seed (decimal string), frames, hand ("" = from the text), steps,
+  // sampler, ddimEta, refine, progress (a function returning true to go on).
+  val generate(const val& o, WasmGeneration& out) const {
+    out = WasmGeneration();
+    out.model_ = this;
+    t2h::GenerateOptions options;
+    options.text = o["text"].as<std::string>();
+    options.object.name = o["objectName"].as<std::string>();
+    if (!o["vertices"].isNull()) {
+      copy_in(o["vertices"], out.mesh_.vertices);
+      copy_in(o["triangles"], out.mesh_.triangles);
+      options.object.mesh = &out.mesh_;
+      if (!o["top"].isNull()) {
+        copy_in(o["top"], out.vertex_top_);
+        if (out.vertex_top_.size() != out.mesh_.vertex_count())
+          return failure(t2h::Status(t2h::StatusCode::invalid_argument, "object.top has " + std::to_string(out.vertex_top_.size()) +
+                                                                            " values for " + std::to_string(out.mesh_.vertex_count()) + " vertices"));
+        options.object.vertex_top = out.vertex_top_.data();
+      }
+    }
+    options.seed = std::strtoull(o["seed"].as<std::string>().c_str(), nullptr, 10);
+    options.frames = static_cast<int64_t>(o["frames"].as<double>());
+    const std::string hand = o["hand"].as<std::string>();
+    if (hand == "right") options.hand = t2h::HandType::right;
+    if (hand == "left") options.hand = t2h::HandType::left;
+    if (hand == "both") options.hand = t2h::HandType::both;
+    options.steps = static_cast<int64_t>(o["steps"].as<double>());
+    options.sampler = o["sampler"].as<std::string>() == "ddim" ? t2h::SamplerMethod::ddim : t2h::SamplerMethod::ddpm;
+    options.ddim_eta = o["ddimEta"].as<float>();
+    options.refine = o["refine"].as<bool>();
+    const val progress = o["progress"];
+    options.progress = [progress](int64_t done, int64_t total) {
+      return progress(static_cast<double>(done), static_cast<double>(total)).as<bool>();
+    };
+    t2h::Result<t2h::Generation> g = model_->generate(options);
+    if (!g) return failure(g.status());
+    out.result_ = std::move(*g);
+    out.prompt_ = options.text;
+    out.seed_ = options.seed;
+    return success(val::undefined());
+  }
+
+ private:
+  friend class WasmGeneration;
+  std::unique_ptr<uint8_t, AlignedBytes> bytes_;  // declared first: the Model's views point into it
+  std::optional<t2h::Model> model_;
+  std::string name_, up_axis_;
+};
+
+val WasmGeneration::glb() const {
+  t2h::Result<std::vector<uint8_t>> glb = t2h::generation_glb(*model_->model_, result_, object());
+  if (!glb) return failure(glb.status());
+  return success(js_copy("Uint8Array", glb->data(), glb->size()));
+}
+
+std::string WasmGeneration::json() const {
+  return t2h::generation_json(model_->model_->pipeline(), result_, t2h::GenerationInfo{prompt_, seed_, model_->name_});
+}
+
+// OBJ, PLY or GLB bytes → {vertices, triangles}; the parsers' messages name the line or element.
+val parse_mesh(const val& bytes, const std::string& format) {
+  std::vector<uint8_t> data;
+  copy_in(bytes, data);
+  t2h::Result<t2h::TriangleMesh> mesh = format == "obj"   ? t2h::parse_obj(reinterpret_cast<const char*>(data.data()), data.size())
+                                        : format == "ply" ? t2h::parse_ply(data.data(), data.size())
+                                        : format == "glb" ? t2h::parse_glb(data.data(), data.size())
+                                                          : t2h::Result<t2h::TriangleMesh>(t2h::Status(
+                                                                t2h::StatusCode::invalid_argument, "mesh format '" + format + "': use obj, ply or glb"));
+  if (!mesh) return failure(mesh.status());
+  return success(mesh_value(*mesh));
+}
+
+}  // namespace
+
+EMSCRIPTEN_BINDINGS(text2hoi) {
+  emscripten::class_<WasmGeneration>("Generation")
+      .constructor<>()
+      .function("result", &WasmGeneration::result)
+      .function("glb", &WasmGeneration::glb)
+      .function("json", &WasmGeneration::json);
+  emscripten::class_<WasmModel>("Model")
+      .constructor<>()
+      .function("load", &WasmModel::load)
+      .function("info", &WasmModel::info)
+      .function("objectMesh", &WasmModel::object_mesh)
+      .function("handFaces", &WasmModel::hand_faces)
+      .function("generate", &WasmModel::generate);
+  emscripten::function("parseMesh", &parse_mesh);
+}

@@ -1,0 +1,117 @@
+// The npm package as a user gets it: `npm pack` of wasm/, installed (offline) into a
+// temporary project, imported by name, then a real generation compared with the native
+// build's (the CLI's --json of the same prompt, seed and steps), progress, cancellation,
+// export, and the exceptions bad input gives. Run by ctest (wasm/test/tests.cmake), which
+// sets T2H_MODEL, T2H_NATIVE_JSON, T2H_PROMPT, T2H_OBJECT, T2H_SEED, T2H_STEPS, T2H_WORK.
+import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
+import { mkdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { dirname, join } from 'node:path';
+import { before, test } from 'node:test';
+import { fileURLToPath, pathToFileURL } from 'node:url';
+
+const env = (name) => {
+  assert.ok(process.env[name], `${name} is not set (run this test through ctest)`);
+  return process.env[name];
+};
+const work = env('T2H_WORK');
+const request = { text: env('T2H_PROMPT'), object: env('T2H_OBJECT'), seed: Number(env('T2H_SEED')), steps: Number(env('T2H_STEPS')) };
+const TOLERANCE = 1e-4;
+
+let t2h; // the installed package's exports
+let model;
+let weights;
+
+before(async () => {
+  rmSync(work, { recursive: true, force: true });
+  const project = join(work, 'project');
+  mkdirSync(project, { recursive: true });
+  const npm = (args, cwd) => execFileSync('npm', [...args, '--no-audit', '--no-fund', '--loglevel=error'], { cwd, encoding: 'utf8' });
+  const packed = JSON.parse(npm(['pack', '--json', '--pack-destination', work], join(dirname(fileURLToPath(import.meta.url)), '..')));
+  writeFileSync(join(project, 'package.json'), JSON.stringify({ name: 'consumer', private: true, type: 'module' }));
+  npm(['install', '--offline', join(work, packed[0].filename)], project);
+  writeFileSync(join(project, 'entry.mjs'), "export * from 'text2hoi';\n"); // resolved by name, as a user's import
+  t2h = await import(pathToFileURL(join(project, 'entry.mjs')).href);
+  weights = readFileSync(env('T2H_MODEL'));
+  model = await t2h.loadModel(weights);
+});
+
+function maxDifference(native, wasm) {
+  const flat = native.flat(Infinity);
+  assert.equal(flat.length, wasm.length, 'array lengths');
+  let max = 0;
+  for (let i = 0; i < flat.length; i++) max = Math.max(max, Math.abs(flat[i] - wasm[i]));
+  return max;
+}
+
+test('a generation in WebAssembly equals the native build\'s (same seed)', (t) => {
+  const native = JSON.parse(readFileSync(env('T2H_NATIVE_JSON'), 'utf8'));
+  const started = performance.now();
+  const g = model.generate(request);
+  const wall = performance.now() - started;
+  assert.equal(g.frames, native.frames);
+  assert.equal(g.handType, native.hand_type);
+  const diffs = { object: maxDifference(native.object.params, g.object.params) };
+  for (const side of ['left', 'right']) {
+    assert.equal(g[side] !== null, native[side] !== undefined, `${side} hand present`);
+    if (!g[side]) continue;
+    diffs[`${side} params`] = maxDifference(native[side].params, g[side].params);
+    diffs[`${side} coarse`] = maxDifference(native[side].coarse, g[side].coarse);
+    diffs[`${side} joints`] = maxDifference(native[side].joints, g[side].joints);
+    assert.equal(g[side].vertices.length, g.frames * g[side].vertexCount * 3);
+  }
+  diffs.contact = maxDifference(native.contact.probability, g.contact.probability);
+  t.diagnostic(`max |wasm - native|: ${Object.entries(diffs).map(([k, v]) => `${k} ${v.toExponential(2)}`).join(', ')}`);
+  t.diagnostic(`${request.steps} steps, ${g.frames} frames: wasm ${g.timings.total.toFixed(0)} ms (diffusion ${g.timings.diffusion.toFixed(0)}; ` +
+    `call ${wall.toFixed(0)}), native ${native.timings_ms.total.toFixed(0)} ms (diffusion ${native.timings_ms.diffusion.toFixed(0)})`);
+  for (const [what, d] of Object.entries(diffs)) assert.ok(d <= TOLERANCE, `${what}: ${d} > ${TOLERANCE}`);
+  g.dispose();
+});
+
+test('progress reports every step, and returning false cancels', () => {
+  const seen = [];
+  const g = model.generate({ ...request, steps: 4, frames: 8, onProgress: (done, total) => { seen.push([done, total]); } });
+  assert.deepEqual(seen, [[1, 4], [2, 4], [3, 4], [4, 4]]);
+  g.dispose();
+  assert.throws(() => model.generate({ ...request, steps: 10, frames: 8, onProgress: (done) => done < 3 }),
+    (e) => e instanceof t2h.Text2HOIError && e.code === 'cancelled');
+  // An exception in the callback cancels the run and reaches the caller as it is.
+  assert.throws(() => model.generate({ ...request, steps: 4, frames: 8, onProgress: () => { throw new RangeError('stop here'); } }), /stop here/);
+});
+
+test('GLB and JSON export, a mesh given as typed arrays', () => {
+  const box = model.objectMesh(request.object);
+  const g = model.generate({ ...request, object: { vertices: box.vertices, triangles: box.triangles }, hand: 'both', steps: 3, frames: 6 });
+  assert.equal(g.handType, 'both');
+  assert.ok(g.left && g.right);
+  const glb = g.toGLB();
+  assert.equal(new TextDecoder().decode(glb.subarray(0, 4)), 'glTF');
+  const json = JSON.parse(g.toJSON());
+  assert.equal(json.frames, 6);
+  assert.equal(json.prompt, request.text);
+  g.dispose();
+  assert.throws(() => g.toGLB(), /disposed/);
+  assert.equal(model.handFaces('right').length % 3, 0);
+});
+
+test('bad input throws with the library\'s message', async () => {
+  const { Text2HOIError, loadModel, parseMesh } = t2h;
+  const fails = (code, pattern) => (e) => e instanceof Text2HOIError && e.code === code && pattern.test(e.message);
+  await assert.rejects(loadModel('model.t2h.gguf'), /must be a Uint8Array or an ArrayBuffer, got string/);
+  const corrupt = Uint8Array.from(weights);
+  corrupt[corrupt.length >> 1] ^= 0xff;
+  await assert.rejects(loadModel(corrupt), fails('format error', /checksum mismatch/));
+  await assert.rejects(loadModel(weights.subarray(0, 1000)), fails('format error', /more than the file can hold/));
+  assert.throws(() => model.generate({ text: 5 }), /options.text must be a string, got number/);
+  assert.throws(() => model.generate({ ...request, seed: -1 }), /options.seed must be an integer/);
+  assert.throws(() => model.generate({ ...request, object: 'spaceship' }), fails('not found', /object 'spaceship' is not in the weight file's catalogue/));
+  assert.throws(() => model.generate({ ...request, steps: 1 }), fails('invalid argument', /1 steps requested; the schedule allows 2 to/));
+  assert.throws(() => model.generate({ ...request, steps: 5000 }), fails('invalid argument', /5000 steps requested/));
+  assert.throws(() => model.generate({ ...request, frames: 100000 }), fails('invalid argument', /frames must be/));
+  assert.throws(() => model.generate({ ...request, sampler: 'euler' }), fails('invalid argument', /'ddpm' or 'ddim'/));
+  assert.throws(() => model.generate({ ...request, object: { vertices: [0, 0, 0], triangles: new Uint32Array(3) } }),
+    /vertices must be a Float32Array/);
+  assert.throws(() => model.generate({ ...request, object: { vertices: new Float32Array(9), triangles: Uint32Array.of(0, 1, 7) } }),
+    fails('invalid argument', /triangle 0 uses vertex 7 of 3/));
+  await assert.rejects(parseMesh(new TextEncoder().encode('v 0 0 0\nf 1 2 3\n'), 'obj'), fails('format error', /OBJ line 2: face index 2 is out of range/));
+});

@@ -1,0 +1,314 @@
+// The page: controls, the Web Worker that runs text2hoi (worker.js), and the three.js view
+// that plays the generation. The view shows exactly the GLB the library exports (the
+// downloadable file): hands as per-frame morph targets, the object as animated nodes with
+// the contact map as vertex colours, already turned to glTF's +Y up when the model's
+// frame is z-up (include/text2hoi/export.hpp), so the page adds no pose code of its own.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+
+const $ = (id) => document.getElementById(id);
+const ui = {
+  prompt: $('prompt'), examples: $('examples'), object: $('object'), meshFile: $('mesh-file'), meshInfo: $('mesh-info'),
+  upAxis: $('up-axis'), seed: $('seed'), steps: $('steps'), hand: $('hand'), sampler: $('sampler'), generate: $('generate'),
+  cancel: $('cancel'), progress: $('progress'), status: $('status'), downloadGlb: $('download-glb'), downloadJson: $('download-json'),
+  summary: $('summary'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
+};
+
+// --- status and errors --------------------------------------------------------------
+
+function status(text, error = false) {
+  ui.status.textContent = text;
+  ui.status.classList.toggle('error', error);
+}
+
+// The library's and the browser's failures in words a person can act on.
+function explain(message, code) {
+  if (code === 'unsupported' || /SIMD/.test(message)) return `${message}. Update the browser, or enable WebAssembly SIMD.`;
+  if (code === 'out of memory' || /memory/i.test(message)) return `Out of memory: ${message}. Close other tabs, use a smaller mesh or fewer frames, then reload.`;
+  return message;
+}
+
+// --- the 3D view ----------------------------------------------------------------------
+
+let renderer;
+try {
+  renderer = new THREE.WebGLRenderer({ canvas: ui.canvas, antialias: true, preserveDrawingBuffer: true });
+} catch (e) {
+  status(`This browser cannot draw WebGL: ${e.message}`, true);
+  throw e;
+}
+renderer.setPixelRatio(window.devicePixelRatio);
+renderer.shadowMap.enabled = true;
+renderer.shadowMap.type = THREE.PCFSoftShadowMap;
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0xe9edf2);
+const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 50);
+camera.position.set(0.45, 0.35, 0.6);
+const controls = new OrbitControls(camera, ui.canvas);
+controls.enableDamping = true;
+scene.add(new THREE.HemisphereLight(0xffffff, 0x8d7c6a, 1.6));
+const key = new THREE.DirectionalLight(0xffffff, 2.2);
+key.position.set(0.6, 1.2, 0.8);
+key.castShadow = true;
+key.shadow.mapSize.set(2048, 2048);
+key.shadow.bias = -0.0005;
+scene.add(key, key.target);
+const fill = new THREE.DirectionalLight(0xdde6ff, 0.7);
+fill.position.set(-0.8, 0.4, -0.5);
+scene.add(fill);
+const ground = new THREE.Mesh(new THREE.CircleGeometry(1, 64).rotateX(-Math.PI / 2), new THREE.ShadowMaterial({ opacity: 0.18 }));
+ground.receiveShadow = true;
+scene.add(ground);
+const grid = new THREE.GridHelper(2, 40, 0xb4bcc8, 0xcfd5dd);
+scene.add(grid);
+
+function resize() {
+  const { clientWidth: w, clientHeight: h } = ui.canvas;
+  if (ui.canvas.width !== Math.floor(w * renderer.getPixelRatio()) || ui.canvas.height !== Math.floor(h * renderer.getPixelRatio())) {
+    renderer.setSize(w, h, false);
+    camera.aspect = w / h;
+    camera.updateProjectionMatrix();
+  }
+}
+
+// --- playback ---------------------------------------------------------------------------
+
+const player = { root: null, mixer: null, action: null, frames: 0, fps: 30, playing: false, clock: new THREE.Clock() };
+
+function showFrame(frame) {
+  player.action.time = Math.min(frame / player.fps, player.action.getClip().duration);
+  player.mixer.update(0);
+  ui.scrubber.value = String(frame);
+  ui.frame.textContent = `${frame + 1} / ${player.frames}`;
+}
+
+function setPlaying(playing) {
+  player.playing = playing;
+  ui.play.textContent = playing ? '❚❚' : '▶';
+}
+
+// Bounds of the whole motion (morphed hands, moving object) from a few frames.
+function motionBounds() {
+  const box = new THREE.Box3();
+  for (let f = 0; f < player.frames; f += Math.max(1, Math.floor(player.frames / 8))) {
+    showFrame(f);
+    player.root.updateMatrixWorld(true);
+    box.expandByObject(player.root, true);
+  }
+  showFrame(0);
+  return box;
+}
+
+function frameView(box) {
+  const center = box.getCenter(new THREE.Vector3());
+  const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, 0.05);
+  controls.target.copy(center);
+  const direction = new THREE.Vector3(0.75, 0.55, 1).normalize();
+  camera.position.copy(center).addScaledVector(direction, radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * 1.05);
+  camera.near = radius / 50;
+  camera.far = radius * 50;
+  camera.updateProjectionMatrix();
+  ground.position.y = grid.position.y = box.min.y - 0.002;
+  key.position.copy(center).add(new THREE.Vector3(radius * 2, radius * 4, radius * 2.5));
+  key.target.position.copy(center);
+  Object.assign(key.shadow.camera, { left: -radius * 2, right: radius * 2, top: radius * 2, bottom: -radius * 2, near: 0.01, far: radius * 12 });
+  key.shadow.camera.updateProjectionMatrix();
+}
+
+async function show(glb, summary) {
+  const gltf = await new GLTFLoader().parseAsync(glb.buffer.slice(glb.byteOffset, glb.byteOffset + glb.byteLength), '');
+  if (player.root) {
+    scene.remove(player.root);
+    player.root.traverse((o) => o.geometry && o.geometry.dispose());
+  }
+  player.root = gltf.scene;
+  player.root.traverse((o) => {
+    if (!o.isMesh) return;
+    o.castShadow = o.receiveShadow = true;
+    o.material.side = THREE.DoubleSide; // user meshes may wind either way
+  });
+  scene.add(player.root);
+  player.mixer = new THREE.AnimationMixer(player.root);
+  player.action = player.mixer.clipAction(gltf.animations[0]).play();
+  player.frames = summary.frames;
+  player.fps = summary.fps;
+  ui.scrubber.max = String(summary.frames - 1);
+  for (const el of [ui.play, ui.scrubber]) el.disabled = false;
+  frameView(motionBounds());
+  setPlaying(true);
+}
+
+ui.play.onclick = () => setPlaying(!player.playing);
+ui.scrubber.oninput = () => {
+  setPlaying(false);
+  showFrame(Number(ui.scrubber.value));
+};
+
+renderer.setAnimationLoop(() => {
+  resize();
+  const dt = player.clock.getDelta();
+  if (player.mixer && player.playing) {
+    player.mixer.update(dt * Number(ui.speed.value));
+    const frame = Math.min(Math.floor(player.action.time * player.fps), player.frames - 1);
+    ui.scrubber.value = String(frame);
+    ui.frame.textContent = `${frame + 1} / ${player.frames}`;
+  }
+  controls.update();
+  renderer.render(scene, camera);
+});
+
+// --- the worker ---------------------------------------------------------------------------
+
+// With cross-origin isolation (serve.mjs sends the headers) Cancel sets a shared flag the
+// progress callback reads; without it, Cancel has to restart the worker.
+const cancelFlag = self.crossOriginIsolated ? new Int32Array(new SharedArrayBuffer(4)) : null;
+let worker = null;
+let mesh = null; // the uploaded mesh {vertices, triangles, name}, or null for the catalogue
+let lastGlb = null;
+let pending = null; // resolves the next 'mesh' or 'json' answer
+let ready = false; // the model is loaded
+
+function busy(on) {
+  ui.generate.disabled = on;
+  ui.cancel.hidden = !on;
+}
+
+const replies = {
+  download({ loaded, total }) {
+    ui.progress.value = total ? loaded / total : 0;
+    status(`Downloading the model: ${(loaded / 2 ** 20).toFixed(1)}${total ? ` of ${(total / 2 ** 20).toFixed(1)}` : ''} MB`);
+  },
+  ready({ info }) {
+    ui.object.length = 1;
+    for (const name of info.objects) ui.object.add(new Option(name, name));
+    ui.upAxis.textContent = info.upAxis === 'z' ? 'z up' : 'y up';
+    ui.steps.max = String(info.diffusionSteps);
+    ui.progress.value = 0;
+    ready = true;
+    status(`Model “${info.name}” ready: ${info.objects.length} catalogue objects, up to ${info.maxFrames} frames.`);
+    busy(false);
+  },
+  progress({ done, total }) {
+    ui.progress.value = done / total;
+    status(`Diffusion step ${done} of ${total}…`);
+  },
+  async result({ glb, summary }) {
+    lastGlb = glb;
+    const t = summary.timings;
+    ui.summary.textContent = `${summary.handType} hand${summary.handType === 'both' ? 's' : ''}, ${summary.objectName || 'your mesh'}, ` +
+      `${summary.frames} frames (${(summary.frames / summary.fps).toFixed(1)} s), ${summary.contactPoints} contact points; ` +
+      `${(t.total / 1000).toFixed(1)} s (diffusion ${(t.diffusion / 1000).toFixed(1)} s).`;
+    await show(glb, summary);
+    for (const el of [ui.downloadGlb, ui.downloadJson]) el.disabled = false;
+    status('Done: playing.');
+    busy(false);
+  },
+  mesh(data) { pending(data); },
+  json(data) { pending(data); },
+  error({ message, code }) {
+    status(explain(message, code), true);
+    if (pending) pending(null);
+    busy(false);
+    ui.generate.disabled = !ready || code === 'out of memory'; // an aborted module needs a reload
+  },
+};
+
+function startWorker() {
+  ready = false;
+  worker = new Worker('worker.js', { type: 'module' });
+  worker.onmessage = ({ data }) => replies[data.type](data);
+  worker.onerror = (e) => status(`The worker failed to start: ${e.message || 'see the console'}`, true);
+  busy(true);
+  ui.cancel.hidden = true;
+  status('Loading the model…');
+  worker.postMessage({ type: 'load', url: '/model.t2h.gguf', cancelFlag });
+}
+
+function ask(message) {
+  return new Promise((resolve) => {
+    pending = resolve;
+    worker.postMessage(message);
+  });
+}
+
+// --- controls -------------------------------------------------------------------------------
+
+ui.examples.onchange = () => {
+  if (ui.examples.value) ui.prompt.value = ui.examples.value;
+  ui.examples.value = '';
+};
+
+ui.meshFile.onchange = async () => {
+  const file = ui.meshFile.files[0];
+  mesh = null;
+  ui.meshInfo.textContent = '';
+  if (!file) return;
+  const format = file.name.split('.').pop().toLowerCase();
+  const answer = await ask({ type: 'mesh', bytes: new Uint8Array(await file.arrayBuffer()), format });
+  if (!answer) {
+    ui.meshFile.value = '';
+    return; // the error is on the status line
+  }
+  const v = answer.mesh.vertices;
+  const size = [0, 1, 2].map((axis) => {
+    let lo = Infinity, hi = -Infinity;
+    for (let i = axis; i < v.length; i += 3) lo = Math.min(lo, v[i]), hi = Math.max(hi, v[i]);
+    return hi - lo;
+  });
+  mesh = { ...answer.mesh, name: file.name };
+  ui.meshInfo.textContent = `${file.name}: ${v.length / 3} vertices, ${answer.mesh.triangles.length / 3} triangles, ` +
+    `${size.map((s) => (s * 100).toFixed(1)).join(' × ')} cm` + (Math.max(...size) > 1 ? ' — larger than 1 m: is it in metres?' : '');
+  status('Your mesh will be used.');
+};
+
+ui.generate.onclick = () => {
+  const seed = Number(ui.seed.value), steps = Number(ui.steps.value);
+  if (!Number.isSafeInteger(seed) || seed < 0) return status('The seed must be a whole number, 0 or more.', true);
+  if (!Number.isInteger(steps)) return status('The number of steps must be a whole number.', true);
+  const options = { text: ui.prompt.value, seed, steps, sampler: ui.sampler.value };
+  if (ui.hand.value) options.hand = ui.hand.value;
+  if (mesh) options.object = { vertices: mesh.vertices, triangles: mesh.triangles };
+  else if (ui.object.value) options.object = ui.object.value;
+  busy(true);
+  ui.progress.value = 0;
+  status('Reading the prompt and the object…');
+  worker.postMessage({ type: 'generate', options });
+};
+
+ui.cancel.onclick = () => {
+  if (cancelFlag) return Atomics.store(cancelFlag, 0, 1);
+  worker.terminate();
+  startWorker();
+};
+
+function download(data, name, type) {
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(new Blob([data], { type }));
+  a.download = name;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+}
+ui.downloadGlb.onclick = () => download(lastGlb, 'text2hoi.glb', 'model/gltf-binary');
+ui.downloadJson.onclick = async () => {
+  const answer = await ask({ type: 'json' });
+  if (answer) download(answer.text, 'text2hoi.json', 'application/json');
+};
+
+// For the browser test (web/test/browser.test.mjs): where a hand vertex and the object are at a frame.
+window.text2hoiPage = {
+  get frames() { return player.frames; },
+  sample(frame) {
+    showFrame(frame);
+    player.root.updateMatrixWorld(true);
+    const out = {};
+    player.root.traverse((o) => {
+      if (!o.isMesh) return;
+      const p = o.getVertexPosition(0, new THREE.Vector3()).applyMatrix4(o.matrixWorld);
+      out[o.name || o.parent.name] = p.toArray();
+    });
+    return out;
+  },
+};
+
+startWorker();

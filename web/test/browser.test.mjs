@@ -1,0 +1,85 @@
+// The page in Debian's Chromium, headless, driven by playwright-core: serve.mjs on
+// loopback with the test model, a generation of a few steps through the UI, then the
+// checks a person would make — progress reached 100 %, hands and object are there and
+// move, no console errors — and a screenshot (T2H_WORK/page.png) to look at. Run by ctest
+// (wasm/test/tests.cmake), which sets T2H_MODEL and T2H_WORK.
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { mkdirSync } from 'node:fs';
+import { dirname, join } from 'node:path';
+import { after, before, test } from 'node:test';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+const web = join(dirname(fileURLToPath(import.meta.url)), '..');
+const work = process.env.T2H_WORK;
+const model = process.env.T2H_MODEL;
+const STEPS = 12;
+
+let server;
+let browser;
+let url;
+
+before(async () => {
+  assert.ok(work && model, 'T2H_WORK and T2H_MODEL are not set (run this test through ctest)');
+  mkdirSync(work, { recursive: true });
+  server = spawn(process.execPath, [join(web, 'serve.mjs'), '--port', '0', '--model', model], { stdio: ['ignore', 'pipe', 'inherit'] });
+  url = await new Promise((resolve, reject) => {
+    server.stdout.on('data', (chunk) => {
+      const m = /serving (http:\/\/127\.0\.0\.1:\d+\/)/.exec(String(chunk));
+      if (m) resolve(m[1]);
+    });
+    server.on('exit', (code) => reject(new Error(`serve.mjs exited with ${code}`)));
+  });
+  browser = await chromium.launch({
+    executablePath: '/usr/bin/chromium',
+    // root in a container: no sandbox; WebGL on the CPU (SwiftShader), as on a machine without a GPU
+    args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist'],
+  });
+});
+
+after(async () => {
+  await browser?.close();
+  server?.kill();
+});
+
+test('the page generates and plays an interaction', async (t) => {
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  const problems = [];
+  page.on('console', (m) => m.type() === 'error' && problems.push(`console: ${m.text()}`));
+  page.on('pageerror', (e) => problems.push(`page: ${e.message}`));
+  await page.goto(url);
+  await page.waitForFunction(() => /ready/.test(document.getElementById('status').textContent) ||
+    document.getElementById('status').classList.contains('error'), null, { timeout: 120_000 });
+  assert.match(await page.textContent('#status'), /Model .* ready/);
+  assert.ok(await page.evaluate(() => self.crossOriginIsolated), 'serve.mjs makes the page cross-origin isolated');
+  assert.ok((await page.$$eval('#object option', (o) => o.map((x) => x.value))).includes('mug'), 'the catalogue is in the picker');
+
+  await page.selectOption('#object', 'mug');
+  await page.fill('#steps', String(STEPS));
+  await page.fill('#seed', '3');
+  const started = Date.now();
+  await page.click('#generate');
+  await page.waitForFunction(() => /Done|error/i.test(document.getElementById('status').textContent), null, { timeout: 600_000 });
+  const seconds = (Date.now() - started) / 1000;
+  assert.equal(await page.textContent('#status'), 'Done: playing.');
+  assert.equal(await page.$eval('#progress', (p) => p.value), 1, 'progress reached 100 %');
+  t.diagnostic(`generation in the page (${STEPS} steps): ${seconds.toFixed(1)} s; ${await page.textContent('#summary')}`);
+
+  const frames = await page.evaluate(() => window.text2hoiPage.frames);
+  assert.ok(frames > 1);
+  await page.click('#play'); // pause, so the samples below are the frames asked for
+  const first = await page.evaluate(() => window.text2hoiPage.sample(0));
+  const last = await page.evaluate((f) => window.text2hoiPage.sample(f), frames - 1);
+  const hands = Object.keys(first).filter((name) => /hand/.test(name));
+  assert.ok(hands.length >= 1, `hand meshes in the scene: ${Object.keys(first)}`);
+  assert.ok(Object.keys(first).some((name) => /object/.test(name)), `an object mesh in the scene: ${Object.keys(first)}`);
+  for (const name of Object.keys(first)) assert.notDeepEqual(first[name], last[name], `${name} moves between frames`);
+
+  await page.evaluate((f) => window.text2hoiPage.sample(f), Math.floor(frames / 2));
+  await page.waitForTimeout(300); // a few rendered frames at that pose
+  await page.screenshot({ path: join(work, 'page.png') });
+  t.diagnostic(`screenshot: ${join(work, 'page.png')}`);
+  assert.deepEqual(problems, [], 'no console errors');
+  for (const id of ['#download-glb', '#download-json']) assert.equal(await page.$eval(id, (b) => b.disabled), false);
+});

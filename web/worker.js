@@ -1,0 +1,78 @@
+// The page's Web Worker: downloads the weight file once (Cache API), runs the WebAssembly
+// generation off the main thread and answers app.js's messages:
+//   in:  {type: 'load', url, cancelFlag?}  {type: 'mesh', bytes, format}
+//        {type: 'generate', options}  {type: 'json'}
+//   out: {type: 'download', loaded, total}  {type: 'ready', info}  {type: 'mesh', mesh}
+//        {type: 'progress', done, total}  {type: 'result', glb, summary}  {type: 'json', text}
+//        {type: 'error', message, code}
+import { loadModel, parseMesh } from '/text2hoi/index.js';
+
+const CACHE = 'text2hoi-models-v1';
+let model = null;
+let generation = null; // the last one, kept for its JSON download
+let cancelFlag = null; // Int32Array over a SharedArrayBuffer: [0] = 1 asks to stop
+
+// The weight file's bytes: the cached copy while the server's ETag matches, else downloaded.
+async function weights(url) {
+  const cache = self.caches ? await caches.open(CACHE) : null; // no Cache API outside secure contexts
+  const head = await fetch(url, { method: 'HEAD' });
+  if (!head.ok) throw new Error(`the weight file ${url}: HTTP ${head.status} (is the server given a weight file? node web/serve.mjs --model FILE)`);
+  const cached = cache && (await cache.match(url));
+  if (cached && cached.headers.get('ETag') === head.headers.get('ETag')) return new Uint8Array(await cached.arrayBuffer());
+
+  const response = await fetch(url);
+  if (!response.ok) throw new Error(`the weight file ${url}: HTTP ${response.status}`);
+  const total = Number(response.headers.get('Content-Length')) || 0;
+  const chunks = [];
+  let loaded = 0;
+  for (const reader = response.body.getReader(); ;) {
+    const { done, value } = await reader.read();
+    if (done) break;
+    chunks.push(value);
+    loaded += value.length;
+    postMessage({ type: 'download', loaded, total });
+  }
+  if (total && loaded !== total) throw new Error(`the weight file ${url}: the download stopped at ${loaded} of ${total} bytes`);
+  const data = new Uint8Array(await new Blob(chunks).arrayBuffer());
+  if (cache) await cache.put(url, new Response(data, { headers: { ETag: response.headers.get('ETag') || '', 'Content-Type': 'application/octet-stream' } }));
+  return data;
+}
+
+const handlers = {
+  async load({ url, cancelFlag: flag }) {
+    cancelFlag = flag || null;
+    model = await loadModel(await weights(url));
+    postMessage({ type: 'ready', info: model.info });
+  },
+
+  async mesh({ bytes, format }) {
+    postMessage({ type: 'mesh', mesh: await parseMesh(bytes, format) });
+  },
+
+  generate({ options }) {
+    if (generation) generation.dispose();
+    generation = null;
+    if (cancelFlag) Atomics.store(cancelFlag, 0, 0);
+    const onProgress = (done, total) => {
+      postMessage({ type: 'progress', done, total });
+      return !(cancelFlag && Atomics.load(cancelFlag, 0));
+    };
+    generation = model.generate({ ...options, onProgress });
+    const glb = generation.toGLB();
+    const { handType, objectName, frames, fps, timings } = generation;
+    const contactPoints = generation.contact.contact.reduce((sum, c) => sum + c, 0);
+    postMessage({ type: 'result', glb, summary: { handType, objectName, frames, fps, timings, contactPoints } }, [glb.buffer]);
+  },
+
+  json() {
+    postMessage({ type: 'json', text: generation.toJSON() });
+  },
+};
+
+onmessage = async ({ data }) => {
+  try {
+    await handlers[data.type](data);
+  } catch (e) {
+    postMessage({ type: 'error', message: e.message, code: e.code || e.name });
+  }
+};
