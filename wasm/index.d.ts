@@ -81,9 +81,9 @@ export class Generation {
   /** Milliseconds per stage. */
   readonly timings: Timings;
   /** The animated GLB (hands, object, contact heat colours), glTF's +Y up. */
-  toGLB(): Uint8Array;
+  exportGLB(): Uint8Array;
   /** Every per-frame value as JSON. */
-  toJSON(): string;
+  exportJSON(): string;
   /** Frees the native memory now (otherwise when garbage collected). */
   dispose(): void;
 }

@@ -156,13 +156,13 @@ export class Generation extends Handle {
   }
 
   /** The animated GLB (hands, object, contact heat colours), as `text2hoi generate --out`. */
-  toGLB() {
+  exportGLB() {
     this._model._live('model');
     return guarded(this._module, () => fail(this._live('generation').glb()));
   }
 
   /** Every per-frame value as JSON text, as `text2hoi generate --json`. */
-  toJSON() {
+  exportJSON() {
     this._model._live('model');
     return guarded(this._module, () => this._live('generation').json());
   }

@@ -58,14 +58,14 @@ const handlers = {
       return !(cancelFlag && Atomics.load(cancelFlag, 0));
     };
     generation = model.generate({ ...options, onProgress });
-    const glb = generation.toGLB();
+    const glb = generation.exportGLB();
     const { handType, objectName, frames, fps, timings } = generation;
     const contactPoints = generation.contact.contact.reduce((sum, c) => sum + c, 0);
     postMessage({ type: 'result', glb, summary: { handType, objectName, frames, fps, timings, contactPoints } }, [glb.buffer]);
   },
 
   json() {
-    postMessage({ type: 'json', text: generation.toJSON() });
+    postMessage({ type: 'json', text: generation.exportJSON() });
   },
 };
 

@@ -62,8 +62,8 @@ test('a generation in WebAssembly equals the native build\'s (same seed)', (t) =
   }
   diffs.contact = maxDifference(native.contact.probability, g.contact.probability);
   t.diagnostic(`max |wasm - native|: ${Object.entries(diffs).map(([k, v]) => `${k} ${v.toExponential(2)}`).join(', ')}`);
-  t.diagnostic(`${request.steps} steps, ${g.frames} frames: wasm ${g.timings.total.toFixed(0)} ms (diffusion ${g.timings.diffusion.toFixed(0)}; ` +
-    `call ${wall.toFixed(0)}), native ${native.timings_ms.total.toFixed(0)} ms (diffusion ${native.timings_ms.diffusion.toFixed(0)})`);
+  const stages = (ms) => `${ms.total.toFixed(0)} ms (object ${ms.object.toFixed(0)}, diffusion ${ms.diffusion.toFixed(0)})`;
+  t.diagnostic(`${request.steps} steps, ${g.frames} frames: wasm ${stages(g.timings)}, call ${wall.toFixed(0)} ms; native ${stages(native.timings_ms)}`);
   for (const [what, d] of Object.entries(diffs)) assert.ok(d <= TOLERANCE, `${what}: ${d} > ${TOLERANCE}`);
   g.dispose();
 });
@@ -84,13 +84,13 @@ test('GLB and JSON export, a mesh given as typed arrays', () => {
   const g = model.generate({ ...request, object: { vertices: box.vertices, triangles: box.triangles }, hand: 'both', steps: 3, frames: 6 });
   assert.equal(g.handType, 'both');
   assert.ok(g.left && g.right);
-  const glb = g.toGLB();
+  const glb = g.exportGLB();
   assert.equal(new TextDecoder().decode(glb.subarray(0, 4)), 'glTF');
-  const json = JSON.parse(g.toJSON());
+  const json = JSON.parse(g.exportJSON());
   assert.equal(json.frames, 6);
   assert.equal(json.prompt, request.text);
   g.dispose();
-  assert.throws(() => g.toGLB(), /disposed/);
+  assert.throws(() => g.exportGLB(), /disposed/);
   assert.equal(model.handFaces('right').length % 3, 0);
 });
 

@@ -24,7 +24,7 @@ add_test(NAME wasm_native_reference COMMAND text2hoi_cli generate "${T2H_WASM_PR
   --json ${T2H_WASM_WORK}/native.json --force --quiet)
 set_tests_properties(wasm_native_reference PROPERTIES FIXTURES_REQUIRED demo_model FIXTURES_SETUP wasm_native)
 
-add_test(NAME wasm_package COMMAND ${T2H_NODE} --test ${PROJECT_SOURCE_DIR}/wasm/test/package.test.mjs)
+add_test(NAME wasm_package COMMAND ${T2H_NODE} --no-liftoff --test ${PROJECT_SOURCE_DIR}/wasm/test/package.test.mjs)
 set_tests_properties(wasm_package PROPERTIES FIXTURES_REQUIRED "wasm_module;wasm_native;demo_model" TIMEOUT 900
   ENVIRONMENT "T2H_MODEL=${T2H_DEMO_MODEL};T2H_NATIVE_JSON=${T2H_WASM_WORK}/native.json;T2H_PROMPT=${T2H_WASM_PROMPT};T2H_OBJECT=mug;T2H_SEED=${T2H_WASM_SEED};T2H_STEPS=${T2H_WASM_STEPS};T2H_WORK=${T2H_WASM_WORK}/package")
 

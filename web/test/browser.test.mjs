@@ -80,6 +80,21 @@ test('the page generates and plays an interaction', async (t) => {
   await page.waitForTimeout(300); // a few rendered frames at that pose
   await page.screenshot({ path: join(work, 'page.png') });
   t.diagnostic(`screenshot: ${join(work, 'page.png')}`);
-  assert.deepEqual(problems, [], 'no console errors');
   for (const id of ['#download-glb', '#download-json']) assert.equal(await page.$eval(id, (b) => b.disabled), false);
+
+  // An uploaded mesh: a broken file is refused with the parser's message, a good one is used.
+  const upload = (name, text) => page.setInputFiles('#mesh-file', { name, mimeType: 'text/plain', buffer: Buffer.from(text) });
+  await upload('broken.obj', 'v 0 0 0\nf 1 2 3\n');
+  await page.waitForFunction(() => document.getElementById('status').classList.contains('error'));
+  assert.match(await page.textContent('#status'), /OBJ line 2/);
+  const cube = [...[0, 1].flatMap((x) => [0, 1].flatMap((y) => [0, 1].map((z) => `v ${x * 0.08} ${y * 0.08} ${z * 0.08}`))),
+    'f 1 3 4 2', 'f 5 6 8 7', 'f 1 2 6 5', 'f 3 7 8 4', 'f 1 5 7 3', 'f 2 4 8 6'].join('\n');
+  await upload('cube.obj', cube);
+  await page.waitForFunction(() => /8 vertices/.test(document.getElementById('mesh-info').textContent));
+  await page.fill('#steps', '4');
+  await page.click('#generate');
+  await page.waitForFunction(() => /Done|error/i.test(document.getElementById('status').textContent), null, { timeout: 300_000 });
+  assert.equal(await page.textContent('#status'), 'Done: playing.');
+  assert.match(await page.textContent('#summary'), /your mesh/);
+  assert.deepEqual(problems, [], 'no console errors');
 });
