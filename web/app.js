@@ -88,19 +88,25 @@ function setPlaying(playing) {
   ui.play.textContent = playing ? '❚❚' : '▶';
 }
 
-// Bounds of the whole motion (morphed hands, moving object) from a few frames.
+// Bounds of the whole motion (morphed hands, moving object) and of the object alone,
+// from a few frames.
 function motionBounds() {
-  const box = new THREE.Box3();
+  const box = new THREE.Box3(), object = new THREE.Box3();
+  const objectMeshes = [];
+  player.root.traverse((o) => o.isMesh && /^object/.test(o.name) && objectMeshes.push(o));
   for (let f = 0; f < player.frames; f += Math.max(1, Math.floor(player.frames / 8))) {
     showFrame(f);
     player.root.updateMatrixWorld(true);
     box.expandByObject(player.root, true);
+    for (const mesh of objectMeshes) object.expandByObject(mesh, true);
   }
   showFrame(0);
-  return box;
+  return { box, floor: object.isEmpty() ? box.min.y : object.min.y };
 }
 
-function frameView(box) {
+// The camera on the motion; the floor where the object rests at its lowest (a table,
+// in the data), so hands reaching below it are not mistaken for it.
+function frameView({ box, floor }) {
   const center = box.getCenter(new THREE.Vector3());
   const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, 0.05);
   controls.target.copy(center);
@@ -109,7 +115,7 @@ function frameView(box) {
   camera.near = radius / 50;
   camera.far = radius * 50;
   camera.updateProjectionMatrix();
-  ground.position.y = grid.position.y = box.min.y - 0.002;
+  ground.position.y = grid.position.y = floor - 0.001;
   key.position.copy(center).add(new THREE.Vector3(radius * 2, radius * 4, radius * 2.5));
   key.target.position.copy(center);
   Object.assign(key.shadow.camera, { left: -radius * 2, right: radius * 2, top: radius * 2, bottom: -radius * 2, near: 0.01, far: radius * 12 });
