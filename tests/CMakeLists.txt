@@ -145,6 +145,23 @@ if(T2H_PARITY_TESTS)
       set_tests_properties(e2e_${size}_references e2e_${size}_vs_pytorch PROPERTIES LABELS slow TIMEOUT 2400)
     endif()
   endforeach()
+  if(T2H_BUILD_BENCH)
+    # The benchmark's three programs on the small end-to-end model, 2 repeats, 2 steps
+    # (label bench; seconds): every row is in each output. No time is checked.
+    set(BENCH ${T2H_FIXTURES}/bench/e2e_small)
+    file(MAKE_DIRECTORY ${BENCH})
+    set(BENCH_ARGS ${T2H_FIXTURES}/e2e_small/model.t2h.gguf --object ${T2H_FIXTURES}/e2e_small/object.obj --repeats 2 --steps 2 --threads 1)
+    set(BENCH_ROWS "CLIP text encode.*denoiser step, 100 frames.*denoiser step, 150 frames.*generation, 2 steps.*refiner, 150 frames.*hand layer, 150 frames.*GEMM 512x2048x512.*GEMM 1024x1024x1024.*GEMM peak.*peak RSS")
+    add_test(NAME bench_cpp COMMAND t2h_bench ${BENCH_ARGS} --json ${BENCH}/cpp.json)
+    add_test(NAME bench_reference COMMAND ${PY} ${TOOLS}/bench_reference.py ${BENCH_ARGS} --json ${BENCH}/pytorch.json)
+    add_test(NAME bench_table COMMAND ${PY} ${PROJECT_SOURCE_DIR}/bench/compare.py ${BENCH})
+    set_tests_properties(bench_cpp bench_reference PROPERTIES FIXTURES_REQUIRED e2e_small PASS_REGULAR_EXPRESSION "${BENCH_ROWS}")
+    set_tests_properties(bench_cpp PROPERTIES FIXTURES_SETUP bench_cpp)
+    set_tests_properties(bench_reference PROPERTIES FIXTURES_SETUP bench_reference)
+    set_tests_properties(bench_table PROPERTIES FIXTURES_REQUIRED "bench_cpp;bench_reference"
+      PASS_REGULAR_EXPRESSION "${BENCH_ROWS}.*target: generation.*target: denoiser step")
+    set_tests_properties(bench_cpp bench_reference bench_table PROPERTIES LABELS bench)
+  endif()
   if(T2H_BUILD_EXAMPLES)
     # The main job through the CLI: text + mesh -> GLB (checked by the Khronos validator)
     # and JSON; an existing output is kept without --force, and the refusal is an error.

@@ -16,29 +16,13 @@ text encoder alone; the evaluation checks it against the CLI's JSON for the item
 
 import types
 
-import numpy as np
 import torch
 
 import t2h_gguf
-from reference import pipeline, rng
-from reference.clip_text import CLIPTextTower
-from reference.clip_tokenizer import ClipTokenizer
-from reference.cvae import LengthCVAE
+from reference import load, pipeline, rng
 from synth import objects
 
 __all__ = ["load_text_stages", "predict", "category_of"]
-
-
-def _load(module, file, prefix, optional=()):
-    """The tensors "<prefix>.*" of the file into ``module``; only names starting with
-    ``optional`` (training-only parts) may be missing."""
-    state = {n[len(prefix) + 1:]: torch.from_numpy(np.asarray(file.tensor(n), dtype=np.float32))
-             for n in file.tensors if n.startswith(prefix + ".")}
-    missing, unexpected = module.load_state_dict(state, strict=False)
-    missing = [k for k in missing if not k.startswith(optional)] if optional else missing
-    if missing or unexpected:
-        raise ValueError(f"{prefix}: tensors missing {missing[:4]}, unexpected {unexpected[:4]}")
-    return module.eval()
 
 
 def load_text_stages(path):
@@ -47,17 +31,8 @@ def load_text_stages(path):
     catalogue's prompt features ``object_bank`` (L2-normalised, [names, D]; None without one)."""
     f = t2h_gguf.read(path)
     meta = lambda key: f.value(f"text2hoi.{key}")  # noqa: E731
-    width = meta("clip.width")
-    if meta("clip.mlp_width") != 4 * width:
-        raise ValueError(f"clip: mlp_width {meta('clip.mlp_width')} is not 4 x width (the reference tower's)")
-    clip = CLIPTextTower(vocab_size=meta("clip.vocab_size"), context_length=meta("clip.context_length"), width=width,
-                         layers=meta("clip.layers"), heads=meta("clip.heads"), embed_dim=meta("clip.embed_dim"))
-    seq_cvae = LengthCVAE(latent_dim=meta("seq_cvae.latent_dim"), cond_dim=meta("seq_cvae.cond_dim"),
-                          decoder_layer_dims=list(meta("seq_cvae.decoder_dims")),
-                          final_sigmoid=bool(meta("seq_cvae.final_sigmoid")))
     stages = types.SimpleNamespace(
-        tokenizer=ClipTokenizer(f.value("tokenizer.ggml.tokens"), f.value("tokenizer.ggml.merges")),
-        clip=_load(clip, f, "clip"), seq_cvae=_load(seq_cvae, f, "seq_cvae", optional=("encoder.",)),
+        tokenizer=load.tokenizer(f), clip=load.clip_tower(f), seq_cvae=load.length_cvae(f),
         token_context=meta("clip.token_context"), max_frames=meta("seq_cvae.max_frames"),
         object_names=list(f.value("text2hoi.objects.names")) if "text2hoi.objects.names" in f.metadata else [],
         object_bank=None)

@@ -22,6 +22,7 @@ sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.dirname(HERE))
 import build_open_hand  # noqa: E402
 import t2h_gguf  # noqa: E402
+from reference import load  # noqa: E402
 from reference.mano import ManoLayer  # noqa: E402
 from synth.render import render, write_png  # noqa: E402
 
@@ -112,15 +113,8 @@ def _views(fingers):
 
 
 def _load(path, side):
-    f = t2h_gguf.read(path)
-    prefix = f"hand.{side}."
-    get = lambda n: f.tensor(prefix + n).astype(np.float64)  # noqa: E731
-    nv = f.tensor(prefix + "v_template").shape[0]
-    parents = f.tensor(prefix + "kintree_parents").astype(np.int64)
-    model = {"v_template": get("v_template"), "shapedirs": get("shapedirs"), "posedirs": get("posedirs").reshape(nv, 3, -1),
-             "J_regressor": get("J_regressor"), "weights": get("weights"), "hands_mean": get("hands_mean"),
-             "f": f.tensor(prefix + "faces").astype(np.int64), "kintree_table": np.stack([parents, np.arange(len(parents))])}
-    return model, f.tensor(prefix + "tip_vertices").astype(np.int64).tolist()
+    model, tips = load.mano_model(t2h_gguf.read(path), side)
+    return {k: v.astype(np.float64) if v.dtype.kind == "f" else v for k, v in model.items()}, tips
 
 
 def main(argv=None):
