@@ -9,17 +9,16 @@ cd "$(dirname "$0")/.."
 out=wasm/dist
 mkdir -p "$out"
 if [ "${1:-}" != "--force" ] && [ -f "$out/text2hoi.wasm" ] && [ -f "$out/text2hoi.mjs" ] &&
-  [ -z "$(find include wasm/src wasm/build.sh -newer "$out/text2hoi.wasm" -type f | head -1)" ]; then
+  [ -z "$(find include wasm/src wasm/build.sh wasm/flags.sh -newer "$out/text2hoi.wasm" -type f | head -1)" ]; then
   echo "wasm: $out/text2hoi.wasm is up to date"
   exit 0
 fi
 
 # Debian's emcc runs its JavaScript optimiser with Debian's node modules (acorn, terser).
 export NODE_PATH=/usr/share/nodejs
+source wasm/flags.sh
 flags=(
-  -std=c++17 -O3 -DNDEBUG -msimd128 -fno-exceptions
-  -Wall -Wextra -Werror
-  -Iinclude -isystem /usr/include/eigen3
+  "${wasm_compile_flags[@]}"
   -DEIGEN_USE_BLAS              # Eigen's float GEMM/GEMV: the SIMD kernels of wasm/src/blas_simd.cpp
   -lembind
   -sMODULARIZE=1 -sEXPORT_ES6=1 -sEXPORT_NAME=createText2HOI
