@@ -37,6 +37,9 @@ namespace t2h {
 struct TriangleMesh {
   std::vector<float> vertices;    // [V, 3]
   std::vector<uint32_t> triangles;  // [F, 3]
+  // [V] or empty: 1 on an articulated object's top part (its lid). OBJ: the vertices listed
+  // in a group or object named "top" ("g top" / "o top"); other formats leave it empty.
+  std::vector<uint8_t> vertex_top;
 
   size_t vertex_count() const { return vertices.size() / 3; }
   size_t triangle_count() const { return triangles.size() / 3; }
@@ -109,6 +112,9 @@ inline Status validate_mesh(const TriangleMesh& mesh) {
     return Status(StatusCode::invalid_argument, "mesh has " + std::to_string(mesh.vertex_count()) + " vertices, more than the limit of " +
                                                     std::to_string(max_mesh_vertices));
   if (mesh.triangles.empty() || mesh.triangles.size() % 3) return Status(StatusCode::invalid_argument, "mesh has no triangles");
+  if (!mesh.vertex_top.empty() && mesh.vertex_top.size() != mesh.vertex_count())
+    return Status(StatusCode::invalid_argument, "mesh has " + std::to_string(mesh.vertex_top.size()) + " top-part labels for " +
+                                                    std::to_string(mesh.vertex_count()) + " vertices");
   for (size_t i = 0; i < mesh.vertices.size(); ++i)
     if (!std::isfinite(mesh.vertices[i]))
       return Status(StatusCode::invalid_argument, "mesh vertex " + std::to_string(i / 3) + " has a NaN or infinite coordinate");
@@ -123,6 +129,7 @@ inline Result<TriangleMesh> parse_obj(const char* data, size_t size) {
   if (size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "OBJ is larger than the 512 MiB limit");
   TriangleMesh mesh;
   std::vector<uint32_t> polygon;
+  bool in_top = false, has_top = false;
   const char* p = data;
   const char* end = data + size;
   for (size_t line = 1; p < end; ++line) {
@@ -133,8 +140,12 @@ inline Result<TriangleMesh> parse_obj(const char* data, size_t size) {
     if (tokens.empty() || *tokens[0].first == '#') continue;
     const std::string kind(tokens[0].first, tokens[0].second);
     const std::string where = "OBJ line " + std::to_string(line);
-    if (kind == "v") {
+    if (kind == "g" || kind == "o") {
+      in_top = tokens.size() == 2 && std::string(tokens[1].first, tokens[1].second) == "top";
+      has_top = has_top || in_top;
+    } else if (kind == "v") {
       if (tokens.size() < 4) return detail::mesh_error(where, "a vertex needs 3 coordinates");
+      mesh.vertex_top.push_back(in_top);
       for (int k = 1; k <= 3; ++k) {
         double x;
         if (!detail::parse_float_token(tokens[k].first, tokens[k].second, x) || !std::isfinite(x) || std::fabs(x) > 3.4e38)
@@ -158,8 +169,9 @@ inline Result<TriangleMesh> parse_obj(const char* data, size_t size) {
       }
       detail::add_fan(mesh.triangles, polygon);
     }
-    // vt, vn, g, o, s, usemtl, mtllib, l, p: not needed for the object's shape.
+    // vt, vn, s, usemtl, mtllib, l, p: not needed for the object's shape.
   }
+  if (!has_top) mesh.vertex_top.clear();
   if (Status s = validate_mesh(mesh); !s) return s.with_context("OBJ");
   return mesh;
 }

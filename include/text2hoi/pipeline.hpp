@@ -68,7 +68,8 @@ struct ObjectInput {
   std::string name;
   // The object's mesh (metres, the model's frame); null = the catalogue's mesh of `name`.
   const TriangleMesh* mesh = nullptr;
-  // Articulated models: one value per mesh vertex, nonzero on the top part (may be null).
+  // Articulated models: one value per mesh vertex, nonzero on the top part (may be null:
+  // then the mesh's own labels, TriangleMesh::vertex_top, if it has them).
   const uint8_t* vertex_top = nullptr;
 };
 
@@ -127,6 +128,13 @@ class Pipeline {
   };
   // The catalogue object `name` with its mesh; an error when the file has no mesh for it.
   Result<const CatalogueObject*> catalogue_object(const std::string& name) const;
+  // What `object` stands for in a generation that chose `name`: its mesh and top-part labels
+  // (the given ones, else the mesh's own from its file), or the catalogue's mesh of `name`.
+  struct ObjectGeometry {
+    const TriangleMesh* mesh = nullptr;
+    const uint8_t* vertex_top = nullptr;  // null: not articulated
+  };
+  Result<ObjectGeometry> object_geometry(const ObjectInput& object, const std::string& name) const;
   int64_t max_frames() const { return denoiser_.sizes().max_frames; }
   double fps() const { return fps_; }
   const ObjectConvention& object_convention() const { return convention_; }
@@ -304,6 +312,16 @@ inline Result<const Pipeline::CatalogueObject*> Pipeline::catalogue_object(const
   return Status(StatusCode::not_found, "object '" + name + "' is not in the weight file's catalogue");
 }
 
+inline Result<Pipeline::ObjectGeometry> Pipeline::object_geometry(const ObjectInput& object, const std::string& name) const {
+  if (object.mesh) {
+    const uint8_t* top = object.vertex_top ? object.vertex_top : object.mesh->vertex_top.empty() ? nullptr : object.mesh->vertex_top.data();
+    return ObjectGeometry{object.mesh, top};
+  }
+  Result<const CatalogueObject*> found = catalogue_object(name);
+  if (!found) return found.status();
+  return ObjectGeometry{&(*found)->mesh, (*found)->vertex_top.empty() ? nullptr : (*found)->vertex_top.data()};
+}
+
 inline Result<std::vector<float>> Pipeline::encode_text(const std::string& text) const {
   Result<std::vector<int32_t>> ids = tokenizer_.tokenize(text, clip_.token_context(), clip_.context_length());
   if (!ids) return ids.status().with_context("text");
@@ -345,14 +363,10 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
 
   // Object: points, features, contact map, the condition F.
   auto t0 = clock::now();
-  const TriangleMesh* mesh = options.object.mesh;
-  const uint8_t* vertex_top = options.object.vertex_top;
-  if (!mesh) {
-    Result<const CatalogueObject*> object = catalogue_object(g.object_name);
-    if (!object) return object.status();
-    mesh = &(*object)->mesh;
-    vertex_top = (*object)->vertex_top.empty() ? nullptr : (*object)->vertex_top.data();
-  }
+  Result<ObjectGeometry> object = object_geometry(options.object, g.object_name);
+  if (!object) return object.status();
+  const TriangleMesh* mesh = object->mesh;
+  const uint8_t* vertex_top = object->vertex_top;
   if (Status s = validate_mesh(*mesh); !s) return s.with_context("object mesh");
   const int64_t n = pointnet_.num_points();
   Result<ObjectPoints> sampled = sample_object_points(*mesh, n, rng, vertex_top);

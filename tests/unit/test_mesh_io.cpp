@@ -136,6 +136,18 @@ TEST_CASE("load_mesh picks the parser by extension and names the file") {
   CHECK(says(t2h::load_mesh("/nonexistent/mug.OBJ").status(), "cannot open"));
 }
 
+TEST_CASE("OBJ: a group named \"top\" labels an articulated object's top part") {
+  t2h::Result<t2h::TriangleMesh> m = obj("g base\nv 0 0 0\nv 1 0 0\ng top\nv 0 1 0\nv 1 1 0\no other\nv 0 0 1\nf 1 2 3\nf 3 4 5\n");
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->vertex_top == std::vector<uint8_t>{0, 0, 1, 1, 0});
+  m = obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  REQUIRE(m);
+  CHECK(m->vertex_top.empty());  // no "top" group: not articulated
+  t2h::TriangleMesh bad = *m;
+  bad.vertex_top = {1};
+  CHECK(says(t2h::validate_mesh(bad), "top-part labels"));
+}
+
 TEST_CASE("GLB: our own writer's file reads back exactly") {
   t2h::GltfScene scene;
   t2h::GltfBody& body = scene.bodies.emplace_back();
