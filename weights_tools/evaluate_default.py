@@ -112,8 +112,6 @@ def main(argv=None):
         obj = objects.make(str(heldout.a["category"][i]), int(heldout.a["size"][i]))
         if not np.allclose(heldout.object_mesh(k)[0], obj.vertices, atol=1e-6):
             raise SystemExit(f"{obj.name}: the split's mesh is not synth.objects' any more: regenerate the data")
-        if objs.lid_labels_lost(k):
-            notes.append(f"item {i}: {obj.name} went to the CLI as a mesh file, without its lid labels")
         points, top = heldout.object_points(i)
         seqs = {row: motion.from_generation(gen, hands, rotation, heldout, i, key) for row, key in hands_key.items()}
         seqs["ground_truth"] = motion.from_dataset(heldout, i, hands)

@@ -96,10 +96,17 @@ def blob_mesh(rng):
     return verts, np.array(faces, dtype=np.int64)
 
 
-def write_obj(path, verts, faces):
-    """OBJ with float32-exact coordinates."""
+def write_obj(path, verts, faces, top=None):
+    """OBJ with float32-exact coordinates; ``top`` (per-vertex labels, optional) puts the
+    articulated top part's vertices in group "top" (what convert.py and the CLI read)."""
     with open(path, "w") as f:
-        for v in verts:
+        group = None
+        for k, v in enumerate(verts):
+            if top is not None and np.any(top):
+                g = "top" if top[k] else "base"
+                if g != group:
+                    f.write(f"g {g}\n")
+                    group = g
             f.write("v %.9g %.9g %.9g\n" % tuple(float(x) for x in v))
         for a, b, c in faces:
             f.write(f"f {a + 1} {b + 1} {c + 1}\n")

@@ -36,6 +36,7 @@ import torch
 
 TOOLS = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, TOOLS)
+import random_model  # noqa: E402
 import t2h_gguf  # noqa: E402
 from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
 from reference.cvae import ContactCVAE, LengthCVAE  # noqa: E402
@@ -89,20 +90,10 @@ def write_catalogue(work, train, catalogue):
     """One OBJ per catalogue name (the top part of an articulated object as group "top")."""
     paths = {}
     for name, category in catalogue:
-        k = dataset.object_index(category, SHIPPED_SIZE)
-        verts, faces, part = train.object_mesh(k)
+        verts, faces, part = train.object_mesh(dataset.object_index(category, SHIPPED_SIZE))
         path = os.path.join(work, "catalogue", f"{category}.obj")
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        with open(path, "w") as f:
-            group = None
-            for v, p in zip(verts, part):
-                g = "top" if p else "base"
-                if g != group:
-                    f.write(f"g {g}\n")
-                    group = g
-                f.write("v %.9g %.9g %.9g\n" % tuple(float(x) for x in v))
-            for a, b, c in faces:
-                f.write(f"f {a + 1} {b + 1} {c + 1}\n")
+        random_model.write_obj(path, verts, faces, part)
         paths[name] = path
     return paths
 
@@ -137,27 +128,19 @@ def main(argv=None):
     work = args.work
     os.makedirs(work, exist_ok=True)
     t_start = time.time()
-    timings = {}
-
-    def timed(name, fn, *a, **k):
-        t = time.time()
-        out = fn(*a, **k)
-        timings[name] = round(time.time() - t, 1)
-        return out
-
-    train, heldout = timed("data", stage_data, work, size, args.seed)
+    train, heldout = stage_data(work, size, args.seed)
     catalogue = [(catalogue_name(c), c) for c in objects.CATEGORIES]
-    vocab, tokenizer = timed("bpe", stage_bpe, work, train, catalogue, args.seed)
+    vocab, tokenizer = stage_bpe(work, train, catalogue, args.seed)
 
     clip = text_encoder.build(len(tokenizer.tokens), size["text_width"], size["text_layers"], size["embed_dim"])
-    records = {"text_encoder": timed("text_encoder", text_encoder.train, work, clip, tokenizer, catalogue,
+    records = {"text_encoder": text_encoder.train(work, clip, tokenizer, catalogue,
                                      size["text_steps"], size["text_batch"], args.seed)}
     c_text = text_encoder.encode(clip.eval(), tokenizer, [str(t) for t in train.a["text"]])
     data = datalib.MotionData(train, c_text)
 
-    length_model, records["seq_cvae"] = timed("seq_cvae", cvaes.train_length, work, data, size["length_steps"],
+    length_model, records["seq_cvae"] = cvaes.train_length(work, data, size["length_steps"],
                                               size["length_batch"], args.seed)
-    pointfeat, contact, records["contact"] = timed("contact", cvaes.train_contact, work, data, size["contact_steps"],
+    pointfeat, contact, records["contact"] = cvaes.train_contact(work, data, size["contact_steps"],
                                                    size["contact_batch"], args.seed)
     g = global_features(pointfeat, data.objects)
 
@@ -165,10 +148,10 @@ def main(argv=None):
     hand_file = t2h_gguf.read(hand_path)
     hands = {side: kinematics.TorchHand(hand_file, side) for side in ("left", "right")}
     texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
-    records["texthom"] = timed("texthom", motion.train, work, texthom, data, g, hands, size["motion_steps"],
+    records["texthom"] = motion.train(work, texthom, data, g, hands, size["motion_steps"],
                                size["motion_batch"], args.seed)
     refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
-    records["refiner"] = timed("refiner", refine.train, work, refiner, texthom.eval(), data, g, hands,
+    records["refiner"] = refine.train(work, refiner, texthom.eval(), data, g, hands,
                                size["refiner_steps"], size["refiner_batch"], args.seed)
 
     # Export: the release's checkpoint files, then the converter.
@@ -181,13 +164,18 @@ def main(argv=None):
     torch.save(clip.state_dict(), clip_path)
     meshes = write_catalogue(work, train, catalogue)
     command = " ".join(["weights_tools/train_default.py"] + argv)
+    timings = {"data": round(sum(heldout.meta["timing"].values()), 1)}  # the generator's, written last with the held-out split
+    timings.update({stage: r["seconds"] for stage, r in records.items()})
     manifest = {
         "model": "text2hoi embedded default", "command": command, "seed": args.seed, "size": args.size,
         "sizes": size, "dataset": {"train": len(train), "heldout": len(heldout), "meta": train.meta},
         "catalogue": {name: f"{category} size {SHIPPED_SIZE}" for name, category in catalogue},
         "stages": {k: {kk: vv for kk, vv in r.items() if kk != "history"} | {"history": r["history"][-40:]}
                    for k, r in records.items()},
-        "timings_s": timings, "total_s": round(time.time() - t_start, 1), "machine": machine(),
+        # Seconds of work, summed over every sitting of a resumed run (the stages keep
+        # theirs; the data's are in its files); this_run_s is the last sitting alone.
+        "timings_s": timings, "total_s": round(sum(timings.values()), 1), "this_run_s": round(time.time() - t_start, 1),
+        "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "losses": {"motion": "L_diff (translations x10) + 30 L_dm + L_ro", "refiner":
                    "L_simple (translations x10) + 1e3 L_penet + 0.5 L_contact", "contact": "BCE + Dice + 1e-3 KL",
@@ -199,13 +187,15 @@ def main(argv=None):
     convert = [sys.executable, os.path.join(TOOLS, "convert.py"), "--dataset", "synth", "--checkpoints", ckpt,
                "--clip", clip_path, "--vocab", vocab, "--merges", "all", "--hand-file", hand_path,
                "--objects", ",".join(name for name, _ in catalogue), "--manifest", manifest_path,
-               "--name", f"text2hoi embedded default ({args.size})", "--kind", f"embedded_default.{args.size}",
+               "--name", "text2hoi embedded default" + ("" if args.size == "default" else f" ({args.size})"),
+               "--kind", f"embedded_default.{args.size}",
                "--dtype", "f16", "-o", args.out]
     convert += [f"--object-mesh={name}={path}" for name, path in meshes.items()] + (["--force"] if args.force else [])
     subprocess.run(convert, check=True)
     with open(args.out + ".manifest.json", "w") as f:
         json.dump(manifest, f, indent=1, sort_keys=True)
-    loop.log("export", f"wrote {args.out} ({os.path.getsize(args.out) / 1e6:.1f} MB) in {manifest['total_s']:.0f} s")
+    loop.log("export", f"wrote {args.out} ({os.path.getsize(args.out) / 1e6:.1f} MB); {manifest['total_s']:.0f} s of "
+                       f"training in all, {manifest['this_run_s']:.0f} s in this sitting")
 
 
 if __name__ == "__main__":

@@ -39,19 +39,15 @@ class ObjectArguments:
     def argument(self, k):
         """The catalogue name with object k's mesh, else the path of its OBJ."""
         if k not in self.done:
-            verts, faces, _ = self.data.object_mesh(k)
+            verts, faces, part = self.data.object_mesh(k)
             same = [n for n, v in self.catalogue if v.shape == verts.shape and np.allclose(v, verts, atol=1e-6)]
             if same:
                 self.done[k] = same[0]
             else:
                 path = os.path.join(self.tmpdir, f"{self.data.a['obj_name'][k]}.obj")
-                random_model.write_obj(path, verts, faces)
+                random_model.write_obj(path, verts, faces, part)  # the lid as group "top"
                 self.done[k] = path
         return self.done[k]
-
-    def lid_labels_lost(self, k):
-        """True when object k is articulated but goes to the CLI as a mesh file."""
-        return bool(self.data.a["obj_articulated"][k]) and self.argument(k).endswith(".obj")
 
 
 def _one(cli, weights, run, options):

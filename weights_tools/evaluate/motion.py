@@ -85,12 +85,9 @@ def from_dataset(data, i, hands):
 
 
 def read_generation(path):
-    """The CLI's JSON. export.hpp writes the key "object" twice (the catalogue name, then
-    {"params"}); the name is kept here as "object_name"."""
-    def pairs(items):
-        return {("object_name" if k == "object" and isinstance(v, str) else k): v for k, v in items}
+    """The CLI's JSON (include/text2hoi/export.hpp)."""
     with open(path) as f:
-        return json.load(f, object_pairs_hook=pairs)
+        return json.load(f)
 
 
 def from_generation(gen, hands, rotation, data, i, key="params"):

@@ -188,7 +188,7 @@ class MotionTests(unittest.TestCase):
                 np.testing.assert_array_equal(got.holding[side], seq.holding[side])
 
     def test_generation_json(self):
-        """The CLI's JSON layout (duplicate "object" key, transpose convention, joint check)."""
+        """The CLI's JSON layout (object_name, transpose convention, joint check)."""
         hands = _hands()
         (spec, seq, _), = _generated(["shake"], ["right"], [0], objs=(("cylinder", 1),))
         with tempfile.TemporaryDirectory() as tmp:
@@ -200,7 +200,7 @@ class MotionTests(unittest.TestCase):
                     "joints": joints.tolist()}
             path = os.path.join(tmp, "g.json")
             with open(path, "w") as f:
-                f.write('{"hand_type": "right", "object": "cylinder", "frames": %d, "object": {"params": %s}, '
+                f.write('{"hand_type": "right", "object_name": "cylinder", "frames": %d, "object": {"params": %s}, '
                         '"right": %s}' % (seq.length, json.dumps(x_obj[:, :9].tolist()), json.dumps(body)))
             gen = motion.read_generation(path)
         self.assertEqual(gen["object_name"], "cylinder")
