@@ -3,3 +3,17 @@ add_executable(text2hoi_cli text2hoi_cli.cpp)
 set_target_properties(text2hoi_cli PROPERTIES OUTPUT_NAME text2hoi)
 target_link_libraries(text2hoi_cli PRIVATE text2hoi::text2hoi t2h_build_flags)
 install(TARGETS text2hoi_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# The embedding examples: documentation that compiles here and runs under ctest on a
+# small model (tests/CMakeLists.txt). Each takes the weight file as its first argument.
+foreach(example minimal custom_mesh batch streaming)
+  add_executable(example_${example} ${example}.cpp)
+  target_link_libraries(example_${example} PRIVATE text2hoi::text2hoi t2h_build_flags)
+endforeach()
+find_package(Threads REQUIRED)
+target_link_libraries(example_batch PRIVATE Threads::Threads)
+# Plain C through text2hoi/c_api.h, linked with the one C++ file that compiles its implementation.
+enable_language(C)
+add_executable(example_c_api c_api_example.c c_api_impl.cpp)
+set_target_properties(example_c_api PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_link_libraries(example_c_api PRIVATE text2hoi::text2hoi t2h_build_flags)

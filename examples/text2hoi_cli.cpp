@@ -219,18 +219,7 @@ int generate(int argc, char** argv) {
                g->object_name.empty() ? object.c_str() : g->object_name.c_str(), static_cast<long long>(g->frames),
                double(g->frames) / pipeline.fps(), g->timings.total / 1000);
 
-  const t2h::TriangleMesh* used = options.object.mesh;
-  const uint8_t* top = nullptr;
-  if (!used) {
-    t2h::Result<const t2h::Pipeline::CatalogueObject*> o = pipeline.catalogue_object(g->object_name);
-    if (!o) return fail(o.status().message());
-    used = &(*o)->mesh;
-    top = (*o)->vertex_top.empty() ? nullptr : (*o)->vertex_top.data();
-  }
-  t2h::Result<std::string> up = model->file().find_meta("text2hoi.dataset.up_axis") ? model->file().get_string("text2hoi.dataset.up_axis")
-                                                                                      : t2h::Result<std::string>(std::string("y"));
-  if (!up) return fail(up.status().message());
-  t2h::Result<std::vector<uint8_t>> glb = t2h::generation_glb(pipeline, *g, *used, top, *up == "z");
+  t2h::Result<std::vector<uint8_t>> glb = t2h::generation_glb(*model, *g, options.object);
   if (!glb) return fail(glb.status().message());
   if (t2h::Status s = t2h::detail::write_file_atomically(out, glb->data(), glb->size(), force); !s) return fail(s.message());
   std::fprintf(stderr, "wrote %s (%zu bytes)\n", out.c_str(), glb->size());

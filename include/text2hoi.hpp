@@ -44,6 +44,9 @@
 //   all of it, and out
 //     text2hoi/pipeline.hpp     Model / Pipeline: text + object → a Generation, in one call
 //     text2hoi/gltf.hpp         animated GLB export
+//     text2hoi/export.hpp       a Generation as files: GLB (hands, object, contact colours) and JSON
+//   from C and other languages (not included here: see its top for how to build it)
+//     text2hoi/c_api.h          opaque handles, status codes with messages, caller-sized buffers
 //
 // Build switches (define before including): T2H_ASSERT(cond) replaces assert() for
 // internal preconditions; T2H_NO_MMAP reads files into memory instead of mapping them.
@@ -71,3 +74,4 @@
 #include "text2hoi/refiner.hpp"
 #include "text2hoi/pipeline.hpp"
 #include "text2hoi/gltf.hpp"
+#include "text2hoi/export.hpp"

@@ -15,7 +15,7 @@ ctest --test-dir "$build" --output-on-failure -j "$jobs"
 # warnings as errors: the second supported compiler stays clean and no test touches
 # memory it should not. Tests labelled "slow" (full-length generations) run only above.
 clang_build=${build}-clang-sanitize
-CXX=clang++ cmake -S . -B "$clang_build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DT2H_WERROR=ON -DT2H_SANITIZE=ON \
+CC=clang CXX=clang++ cmake -S . -B "$clang_build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DT2H_WERROR=ON -DT2H_SANITIZE=ON \
   -DT2H_BUILD_TESTS=ON -DT2H_BUILD_EXAMPLES=ON -DT2H_BUILD_FUZZERS=ON
 cmake --build "$clang_build" -j "$jobs"
 

@@ -183,6 +183,39 @@ if(T2H_PARITY_TESTS)
   endif()
 endif()
 
+# The untrained demo model of README command (1) (random small networks of the release's
+# shape, the open hand, a catalogue with one mesh, "mug"; seconds to make): the C API
+# test and the examples run on it.
+if(T2H_PARITY_TESTS)
+  set(T2H_DEMO_MODEL ${T2H_FIXTURES}/demo.t2h.gguf)
+  add_test(NAME open_hand_file COMMAND ${PY} ${TOOLS}/open_hand/build_open_hand.py --out ${T2H_FIXTURES}/open_hand.t2h.gguf)
+  add_test(NAME demo_model COMMAND ${PY} ${TOOLS}/random_model.py --hand-file ${T2H_FIXTURES}/open_hand.t2h.gguf
+    --vocab ${T2H_CLIP_VOCAB} -o ${T2H_DEMO_MODEL} --force)
+  set_tests_properties(open_hand_file PROPERTIES FIXTURES_SETUP open_hand_file)
+  set_tests_properties(demo_model PROPERTIES FIXTURES_REQUIRED open_hand_file FIXTURES_SETUP demo_model)
+  t2h_unit_test(test_c_api unit/test_c_api.cpp)
+  add_test(NAME c_api COMMAND test_c_api)
+  set_tests_properties(c_api PROPERTIES FIXTURES_REQUIRED demo_model)
+  if(T2H_BUILD_EXAMPLES)
+    # Each example as a user runs it, a few frames long; the C one's GLB through the validator.
+    set(EX ${T2H_FIXTURES}/examples)
+    file(MAKE_DIRECTORY ${EX})
+    add_test(NAME example_minimal COMMAND example_minimal ${T2H_DEMO_MODEL} 6)
+    add_test(NAME example_custom_mesh COMMAND example_custom_mesh ${T2H_DEMO_MODEL} ${PROJECT_SOURCE_DIR}/examples/data/box.obj ${EX}/box.glb 6)
+    add_test(NAME example_batch COMMAND example_batch ${T2H_DEMO_MODEL} 6)
+    add_test(NAME example_streaming COMMAND example_streaming ${T2H_DEMO_MODEL} ${EX}/frame 6)
+    add_test(NAME example_c_api COMMAND example_c_api ${T2H_DEMO_MODEL} ${EX}/c_api.glb 6)
+    add_test(NAME example_c_api_glb_valid COMMAND ${T2H_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/node/validate_gltf.mjs ${EX}/c_api.glb)
+    set_tests_properties(example_minimal PROPERTIES PASS_REGULAR_EXPRESSION "hand type: [a-z]+, object: mug, 6 frames")
+    set_tests_properties(example_custom_mesh PROPERTIES PASS_REGULAR_EXPRESSION "box.glb: 6 frames of a 8-vertex mesh")
+    set_tests_properties(example_batch PROPERTIES PASS_REGULAR_EXPRESSION "6 frames.*6 frames.*6 frames.*6 frames")
+    set_tests_properties(example_streaming PROPERTIES PASS_REGULAR_EXPRESSION "6 frames at 30 fps: .*frame_005.obj")
+    set_tests_properties(example_c_api PROPERTIES PASS_REGULAR_EXPRESSION "6 frames.*wrist in frame 0.*wrote .*c_api.glb" FIXTURES_SETUP c_api_glb)
+    set_tests_properties(example_minimal example_custom_mesh example_batch example_streaming example_c_api PROPERTIES FIXTURES_REQUIRED demo_model)
+    set_tests_properties(example_c_api_glb_valid PROPERTIES FIXTURES_REQUIRED c_api_glb)
+  endif()
+endif()
+
 if(T2H_BUILD_EXAMPLES)
   add_test(NAME cli_inspect COMMAND text2hoi_cli inspect ${T2H_FIXTURES}/roundtrip_a.t2h.gguf)
   set_tests_properties(cli_inspect PROPERTIES FIXTURES_REQUIRED roundtrip_a

@@ -1,7 +1,7 @@
 // text2hoi/export.hpp — a Generation as files people open: an animated GLB (both hands,
 // the object, the contact map as heat colours) and a JSON of every per-frame value.
 //
-//   t2h::Result<std::vector<uint8_t>> glb = t2h::generation_glb(model->pipeline(), *g, mesh);
+//   t2h::Result<std::vector<uint8_t>> glb = t2h::generation_glb(*model, *g, options.object);
 //   std::string json = t2h::generation_json(model->pipeline(), *g, info);
 //
 // GLB: the hands are deforming meshes (every frame exactly as the hand layer computed
@@ -42,6 +42,9 @@ Result<std::vector<uint8_t>> generation_glb(const Pipeline& pipeline, const Gene
                                             const uint8_t* vertex_top = nullptr, bool z_up = false);
 std::string generation_json(const Pipeline& pipeline, const Generation& g, const GenerationInfo& info);
 const char* hand_type_name(HandType h);
+// The same for a generation by `model` from `object` (the GenerateOptions' object): its mesh,
+// or the catalogue's mesh of g.object_name; z-up when the file says so (dataset.up_axis).
+Result<std::vector<uint8_t>> generation_glb(const Model& model, const Generation& g, const ObjectInput& object);
 
 // ----------------------------------------------------------------------------------
 // Implementation
@@ -147,6 +150,15 @@ inline Result<std::vector<uint8_t>> generation_glb(const Pipeline& pipeline, con
   }
   scene.generator = "text2hoi";
   return encode_glb(scene);
+}
+
+inline Result<std::vector<uint8_t>> generation_glb(const Model& model, const Generation& g, const ObjectInput& object) {
+  Result<Pipeline::ObjectGeometry> geometry = model.pipeline().object_geometry(object, g.object_name);
+  if (!geometry) return geometry.status();
+  const WeightFile& file = model.file();
+  Result<std::string> up = file.find_meta("text2hoi.dataset.up_axis") ? file.get_string("text2hoi.dataset.up_axis") : Result<std::string>(std::string("y"));
+  if (!up) return up.status();
+  return generation_glb(model.pipeline(), g, *geometry->mesh, geometry->vertex_top, *up == "z");
 }
 
 inline std::string generation_json(const Pipeline& pipeline, const Generation& g, const GenerationInfo& info) {

@@ -107,27 +107,53 @@ TEST_CASE("the whole generation matches the PyTorch reference pipeline") {
   }
 }
 
-TEST_CASE("same seed, same result; from several threads at once too") {
-  Fixture& f = fixture();
-  t2h::GenerateOptions options = f.options;
-  options.frames = 12;  // short, so the repeats are cheap
-  auto first = f.model.generate(options);
-  REQUIRE_MESSAGE(first, first.status().message());
-  std::vector<t2h::Result<t2h::Generation>> results(3, t2h::Status(t2h::StatusCode::cancelled, "not run"));
-  std::vector<std::thread> threads;
-  for (auto& r : results) threads.emplace_back([&] { r = f.model.generate(options); });
-  for (auto& t : threads) t.join();
-  const t2h::HandMotion& a = first->left.present ? first->left : first->right;
-  for (auto& r : results) {
-    REQUIRE_MESSAGE(r, r.status().message());
-    const t2h::HandMotion& b = r->left.present ? r->left : r->right;
-    CHECK(a.params.values() == b.params.values());
-    CHECK(first->object_params.values() == r->object_params.values());
+namespace {
+
+// Every output of two generations, to the bit.
+void check_identical(const t2h::Generation& a, const t2h::Generation& b) {
+  CHECK(a.hand_type == b.hand_type);
+  CHECK(a.frames == b.frames);
+  CHECK(a.object_name == b.object_name);
+  CHECK(a.text_feature.values() == b.text_feature.values());
+  CHECK(a.object_points.values() == b.object_points.values());
+  CHECK(a.contact_probability.values() == b.contact_probability.values());
+  CHECK(a.contact.values() == b.contact.values());
+  CHECK(a.object_params.values() == b.object_params.values());
+  for (const auto& [x, y] : {std::pair{&a.left, &b.left}, std::pair{&a.right, &b.right}}) {
+    REQUIRE(x->present == y->present);
+    CHECK(x->coarse.values() == y->coarse.values());
+    CHECK(x->params.values() == y->params.values());
+    CHECK(x->vertices.values() == y->vertices.values());
+    CHECK(x->joints.values() == y->joints.values());
   }
-  options.seed += 1;
-  auto other = f.model.generate(options);
-  REQUIRE(other);
-  CHECK(other->object_params.values() != first->object_params.values());
+}
+
+}  // namespace
+
+TEST_CASE("one Model used from 4 threads at once gives what it gives used in turn") {
+  Fixture& f = fixture();
+  std::vector<t2h::GenerateOptions> jobs(4, f.options);
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    jobs[i].seed += i;
+    jobs[i].frames = 12;  // short, so the repeats are cheap
+  }
+  jobs[2].refine = false;
+  jobs[3].hand = t2h::HandType::both;
+  std::vector<t2h::Generation> in_turn;
+  for (const t2h::GenerateOptions& options : jobs) {
+    auto g = f.model.generate(options);
+    REQUIRE_MESSAGE(g, g.status().message());
+    in_turn.push_back(std::move(*g));
+  }
+  std::vector<t2h::Result<t2h::Generation>> at_once(jobs.size(), t2h::Status(t2h::StatusCode::cancelled, "not run"));
+  std::vector<std::thread> threads;
+  for (size_t i = 0; i < jobs.size(); ++i) threads.emplace_back([&, i] { at_once[i] = f.model.generate(jobs[i]); });
+  for (auto& t : threads) t.join();
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    REQUIRE_MESSAGE(at_once[i], at_once[i].status().message());
+    check_identical(in_turn[i], *at_once[i]);
+  }
+  CHECK(in_turn[0].object_params.values() != in_turn[1].object_params.values());  // another seed, another motion
 }
 
 TEST_CASE("overrides, cancellation and bad options") {

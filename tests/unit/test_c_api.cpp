@@ -1,0 +1,411 @@
+// The C API (text2hoi/c_api.h) on the untrained demo model (T2H_FIXTURE_DIR/demo.t2h.gguf:
+// random small networks, the open hand, a catalogue with one mesh, "mug"): its results are
+// the C++ API's bit for bit, and every failure is a status code with a message.
+#define T2H_C_API_IMPLEMENTATION
+#include <text2hoi/c_api.h>
+
+#include <doctest/doctest.h>
+
+#include <cstring>
+#include <new>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace {
+
+const std::string demo_path = std::string(T2H_FIXTURE_DIR) + "/demo.t2h.gguf";
+
+struct Fixture {
+  t2h_model* c = nullptr;
+  t2h::Model cpp;
+  t2h::TriangleMesh box;
+};
+
+Fixture& fixture() {
+  static Fixture* f = [] {
+    t2h_error err;
+    t2h_model* c = nullptr;
+    REQUIRE_MESSAGE(t2h_model_open(demo_path.c_str(), &c, &err) == T2H_OK, err.message);
+    auto cpp = t2h::Model::open(demo_path);
+    REQUIRE_MESSAGE(cpp, cpp.status().message());
+    auto box = t2h::load_mesh(std::string(T2H_SOURCE_DIR) + "/examples/data/box.obj");
+    REQUIRE_MESSAGE(box, box.status().message());
+    return new Fixture{c, std::move(*cpp), std::move(*box)};
+  }();
+  return *f;
+}
+
+t2h_generate_options short_run(const char* text) {
+  t2h_generate_options o = {};
+  o.text = text;
+  o.seed = 11;
+  o.frames = 4;
+  return o;
+}
+
+// Generates or fails the test with the message.
+t2h_generation* generate(const t2h_model* model, const t2h_generate_options& o) {
+  t2h_error err;
+  t2h_generation* g = nullptr;
+  REQUIRE_MESSAGE(t2h_generate(model, &o, &g, &err) == T2H_OK, err.message);
+  CHECK(err.code == T2H_OK);
+  CHECK(err.message[0] == '\0');
+  return g;
+}
+
+// Every array, the info, the GLB and the JSON of `c` against the C++ generation `cpp` made
+// from the same options: equal to the bit.
+void check_same(const t2h_generation* c, t2h::Generation cpp, const t2h::ObjectInput& object, const t2h_generate_options& o) {
+  t2h_generation_info info;
+  REQUIRE(t2h_generation_get_info(c, &info, nullptr) == T2H_OK);
+  const t2h_hand_type hand = cpp.hand_type == t2h::HandType::right ? T2H_HAND_RIGHT
+                             : cpp.hand_type == t2h::HandType::left ? T2H_HAND_LEFT
+                                                                     : T2H_HAND_BOTH;
+  CHECK(info.hand_type == hand);
+  CHECK(info.object_name == cpp.object_name);
+  CHECK(info.frames == cpp.frames);
+  CHECK(info.fps == 30);
+  CHECK(info.timings.total >= info.timings.diffusion);
+  const std::pair<t2h_array, const t2h::HandMotion*> hands[] = {{T2H_ARRAY_RIGHT_PARAMS, &cpp.right}, {T2H_ARRAY_LEFT_PARAMS, &cpp.left}};
+  std::vector<std::pair<int, const t2h::Tensor*>> arrays = {{T2H_ARRAY_OBJECT_PARAMS, &cpp.object_params},
+                                                            {T2H_ARRAY_OBJECT_POINTS, &cpp.object_points},
+                                                            {T2H_ARRAY_CONTACT_PROBABILITY, &cpp.contact_probability},
+                                                            {T2H_ARRAY_CONTACT, &cpp.contact},
+                                                            {T2H_ARRAY_TEXT_FEATURE, &cpp.text_feature}};
+  for (const auto& [first, motion] : hands) {
+    if (!motion->present) {
+      for (int k = 0; k < 4; ++k) CHECK(t2h_generation_array(c, t2h_array(first + k), nullptr, nullptr, nullptr) == T2H_NOT_FOUND);
+      continue;
+    }
+    const t2h::Tensor* parts[4] = {&motion->params, &motion->coarse, &motion->vertices, &motion->joints};
+    for (int k = 0; k < 4; ++k) arrays.emplace_back(first + k, parts[k]);
+  }
+  for (const auto& array : arrays) {
+    const int which = array.first;
+    const t2h::Tensor* expected = array.second;
+    CAPTURE(which);
+    t2h_shape shape;
+    const float* data = nullptr;
+    REQUIRE(t2h_generation_array(c, t2h_array(which), &shape, &data, nullptr) == T2H_OK);
+    REQUIRE(shape.rank == expected->shape().rank());
+    for (int i = 0; i < 3; ++i) CHECK(shape.dims[i] == (i < shape.rank ? expected->shape()[i] : 1));
+    const size_t n = expected->values().size();
+    CHECK(std::memcmp(data, expected->data(), n * sizeof(float)) == 0);
+    std::vector<float> copy(n + 1, -7.f);
+    size_t count = 0;
+    REQUIRE(t2h_generation_copy(c, t2h_array(which), copy.data(), copy.size(), &count, nullptr) == T2H_OK);
+    CHECK(count == n);
+    CHECK(std::memcmp(copy.data(), expected->data(), n * sizeof(float)) == 0);
+    CHECK(copy[n] == -7.f);
+  }
+
+  size_t size = 0;
+  REQUIRE(t2h_generation_glb(c, nullptr, 0, &size, nullptr) == T2H_OK);
+  std::vector<uint8_t> glb(size);
+  REQUIRE(t2h_generation_glb(c, glb.data(), glb.size(), &size, nullptr) == T2H_OK);
+  auto expected_glb = t2h::generation_glb(fixture().cpp, cpp, object);
+  REQUIRE_MESSAGE(expected_glb, expected_glb.status().message());
+  CHECK(glb == *expected_glb);
+
+  REQUIRE(t2h_generation_json(c, nullptr, 0, &size, nullptr) == T2H_OK);
+  std::vector<char> json(size);
+  REQUIRE(t2h_generation_json(c, json.data(), json.size(), &size, nullptr) == T2H_OK);
+  CHECK(std::strlen(json.data()) == size - 1);
+  cpp.timings = c->result.timings;  // the only values two runs do not share
+  CHECK(json.data() == t2h::generation_json(fixture().cpp.pipeline(), cpp, t2h::GenerationInfo{o.text, o.seed, "untrained demo (small)"}));
+}
+
+}  // namespace
+
+TEST_CASE("C results are the C++ API's, bit for bit") {
+  Fixture& f = fixture();
+  // The C++ options of short_run(text).
+  auto cpp_short_run = [](const char* text) {
+    t2h::GenerateOptions options;
+    options.text = text;
+    options.seed = 11;
+    options.frames = 4;
+    return options;
+  };
+  // Generates with both APIs, compares.
+  auto compare = [&](const t2h_generate_options& o, const t2h::GenerateOptions& options) {
+    t2h_generation* g = generate(f.c, o);
+    auto cpp = f.cpp.generate(options);
+    REQUIRE_MESSAGE(cpp, cpp.status().message());
+    check_same(g, std::move(*cpp), options.object, o);
+    t2h_generation_free(g);
+  };
+  SUBCASE("everything chosen from the text: hand type, catalogue object, length") {
+    t2h_generate_options o = {};
+    o.text = "Pick up the mug with your right hand.";
+    o.seed = 3;
+    o.steps = 100;  // the predicted length is long: fewer steps keep the sanitizer run short
+    t2h::GenerateOptions options;
+    options.text = o.text;
+    options.seed = 3;
+    options.steps = 100;
+    compare(o, options);
+  }
+  SUBCASE("a caller's mesh with top labels, both hands, no refiner, a few frames") {
+    t2h::TriangleMesh box = f.box;
+    box.vertex_top = {0, 0, 0, 0, 1, 1, 1, 1};
+    t2h_generate_options o = short_run("Hold the box with both hands.");
+    o.object_name = "box";
+    o.object_vertices = box.vertices.data();
+    o.object_vertex_count = box.vertex_count();
+    o.object_triangles = box.triangles.data();
+    o.object_triangle_count = box.triangle_count();
+    o.object_vertex_top = box.vertex_top.data();
+    o.hand = T2H_HAND_BOTH;
+    o.skip_refiner = 1;
+    t2h::GenerateOptions options = cpp_short_run(o.text);
+    options.hand = t2h::HandType::both;
+    options.refine = false;
+    options.object.name = "box";
+    options.object.mesh = &box;
+    compare(o, options);
+  }
+  SUBCASE("fewer steps, DDIM") {
+    t2h_generate_options o = short_run("Pick up the mug with your left hand.");
+    o.steps = 20;
+    o.sampler = T2H_SAMPLER_DDIM;
+    o.ddim_eta = 0.5f;
+    t2h::GenerateOptions options = cpp_short_run(o.text);
+    options.steps = 20;
+    options.sampler = t2h::SamplerMethod::ddim;
+    options.ddim_eta = 0.5f;
+    compare(o, options);
+  }
+  SUBCASE("a model from the caller's bytes is the model from the path") {
+    auto bytes = t2h::detail::read_file_bytes(demo_path);
+    REQUIRE(bytes);
+    t2h_model* from_bytes = nullptr;
+    REQUIRE(t2h_model_from_bytes(bytes->data, bytes->size, &from_bytes, nullptr) == T2H_OK);
+    const t2h_generate_options o = short_run("Lift the mug with your left hand.");
+    t2h_generation* a = generate(from_bytes, o);
+    t2h_generation* b = generate(f.c, o);
+    const float *pa = nullptr, *pb = nullptr;
+    t2h_shape shape;
+    REQUIRE(t2h_generation_array(a, T2H_ARRAY_OBJECT_PARAMS, &shape, &pa, nullptr) == T2H_OK);
+    REQUIRE(t2h_generation_array(b, T2H_ARRAY_OBJECT_PARAMS, nullptr, &pb, nullptr) == T2H_OK);
+    CHECK(std::memcmp(pa, pb, size_t(shape.dims[0] * shape.dims[1]) * sizeof(float)) == 0);
+    t2h_generation_free(a);
+    t2h_generation_free(b);
+    t2h_model_free(from_bytes);
+  }
+}
+
+TEST_CASE("model info, catalogue and hand faces") {
+  Fixture& f = fixture();
+  t2h_model_info info;
+  REQUIRE(t2h_model_get_info(f.c, &info, nullptr) == T2H_OK);
+  CHECK(std::string(info.name) == "untrained demo (small)");
+  CHECK(info.max_frames == 150);
+  CHECK(info.fps == 30);
+  REQUIRE(info.object_count == 1);
+  CHECK(std::string(t2h_model_object_name(f.c, 0)) == "mug");
+  CHECK(t2h_model_object_name(f.c, 1) == nullptr);
+  CHECK(t2h_model_object_name(nullptr, 0) == nullptr);
+  for (t2h_hand_type side : {T2H_HAND_RIGHT, T2H_HAND_LEFT}) {
+    const std::vector<int64_t>& expected = f.cpp.pipeline().hand_layer(side == T2H_HAND_RIGHT).faces();
+    size_t count = 0;
+    REQUIRE(t2h_model_hand_faces(f.c, side, nullptr, 0, &count, nullptr) == T2H_OK);
+    REQUIRE(count == expected.size());
+    std::vector<uint32_t> faces(count);
+    REQUIRE(t2h_model_hand_faces(f.c, side, faces.data(), faces.size(), nullptr, nullptr) == T2H_OK);
+    CHECK(std::equal(faces.begin(), faces.end(), expected.begin()));
+  }
+}
+
+TEST_CASE("loading fails with a code and a message") {
+  t2h_error err;
+  t2h_model* m = reinterpret_cast<t2h_model*>(&err);  // overwritten with NULL on failure
+  CHECK(t2h_model_open("/nonexistent/model.t2h.gguf", &m, &err) == T2H_IO_ERROR);
+  CHECK(m == nullptr);
+  CHECK(err.code == T2H_IO_ERROR);
+  CHECK(std::string(err.message).find("cannot open '/nonexistent/model.t2h.gguf': No such file or directory") != std::string::npos);
+
+  auto file = t2h::detail::read_file_bytes(demo_path);
+  REQUIRE(file);
+  std::vector<uint8_t> bytes(file->data, file->data + file->size);
+  bytes[bytes.size() / 2] ^= 0x40;
+  CHECK(t2h_model_from_bytes(bytes.data(), bytes.size(), &m, &err) == T2H_FORMAT_ERROR);
+  CHECK(std::string(err.message).find("checksum") != std::string::npos);
+  CHECK(t2h_model_from_bytes(file->data, 1000, &m, &err) == T2H_FORMAT_ERROR);
+  const char text[] = "this is not a weight file at all";
+  CHECK(t2h_model_from_bytes(text, sizeof text, &m, &err) == T2H_FORMAT_ERROR);
+  CHECK(std::string(err.message).find("not a GGUF") != std::string::npos);
+  CHECK(m == nullptr);
+  CHECK(t2h_model_from_bytes(text, sizeof text, &m, nullptr) == T2H_FORMAT_ERROR);  // no error struct: the code only
+
+  SUBCASE("a long message is cut at a character boundary") {
+    std::string path = "/";
+    for (int i = 0; i < 300; ++i) path += "\xc3\xa9";  // é, two bytes
+    CHECK(t2h_model_open(path.c_str(), &m, &err) == T2H_IO_ERROR);
+    const std::string full = t2h::Model::open(path).status().message();
+    const size_t n = std::strlen(err.message);
+    CHECK(n < T2H_ERROR_MESSAGE_SIZE);
+    CHECK(n > T2H_ERROR_MESSAGE_SIZE - 4);
+    CHECK(full.compare(0, n, err.message) == 0);
+    CHECK((static_cast<unsigned char>(full[n]) & 0xC0) != 0x80);
+  }
+}
+
+TEST_CASE("NULL handles and out-pointers are errors, never crashes") {
+  Fixture& f = fixture();
+  t2h_error err;
+  t2h_model* m = nullptr;
+  t2h_generation* g = nullptr;
+  const t2h_generate_options o = short_run("Pick up the mug.");
+  auto null = [&](t2h_status_code code, const char* message) {
+    CHECK(code == T2H_INVALID_ARGUMENT);
+    CHECK(err.code == T2H_INVALID_ARGUMENT);
+    CHECK(std::string(err.message) == message);
+  };
+  null(t2h_model_open(nullptr, &m, &err), "t2h_model_open: path is NULL");
+  null(t2h_model_open(demo_path.c_str(), nullptr, &err), "t2h_model_open: model is NULL");
+  null(t2h_model_from_bytes(nullptr, 10, &m, &err), "t2h_model_from_bytes: data is NULL");
+  null(t2h_model_from_bytes("x", 1, nullptr, &err), "t2h_model_from_bytes: model is NULL");
+  t2h_model_info model_info;
+  null(t2h_model_get_info(nullptr, &model_info, &err), "t2h_model_get_info: model is NULL");
+  null(t2h_model_get_info(f.c, nullptr, &err), "t2h_model_get_info: info is NULL");
+  null(t2h_model_hand_faces(nullptr, T2H_HAND_RIGHT, nullptr, 0, nullptr, &err), "t2h_model_hand_faces: model is NULL");
+  null(t2h_generate(nullptr, &o, &g, &err), "t2h_generate: model is NULL");
+  null(t2h_generate(f.c, nullptr, &g, &err), "t2h_generate: options is NULL");
+  null(t2h_generate(f.c, &o, nullptr, &err), "t2h_generate: generation is NULL");
+  t2h_generate_options no_text = o;
+  no_text.text = nullptr;
+  null(t2h_generate(f.c, &no_text, &g, &err), "t2h_generate: options->text is NULL");
+  CHECK(g == nullptr);
+  t2h_generation_info info;
+  null(t2h_generation_get_info(nullptr, &info, &err), "t2h_generation_get_info: generation is NULL");
+  null(t2h_generation_array(nullptr, T2H_ARRAY_CONTACT, nullptr, nullptr, &err), "t2h_generation_array: generation is NULL");
+  null(t2h_generation_copy(nullptr, T2H_ARRAY_CONTACT, nullptr, 0, nullptr, &err), "t2h_generation_copy: generation is NULL");
+  null(t2h_generation_glb(nullptr, nullptr, 0, nullptr, &err), "t2h_generation_glb: generation is NULL");
+  null(t2h_generation_json(nullptr, nullptr, 0, nullptr, &err), "t2h_generation_json: generation is NULL");
+  g = generate(f.c, o);
+  null(t2h_generation_get_info(g, nullptr, &err), "t2h_generation_get_info: info is NULL");
+  t2h_generation_free(g);
+  t2h_generation_free(nullptr);
+  t2h_model_free(nullptr);
+}
+
+TEST_CASE("bad options, unknown objects and absent hands") {
+  Fixture& f = fixture();
+  t2h_error err;
+  t2h_generation* g = nullptr;
+  auto fails = [&](const t2h_generate_options& o, t2h_status_code code, const std::string& message) {
+    CHECK(t2h_generate(f.c, &o, &g, &err) == code);
+    CHECK(g == nullptr);
+    CHECK(std::string(err.message) == message);
+  };
+  t2h_generate_options o = short_run("Pick up the spaceship.");
+  o.object_name = "spaceship";
+  fails(o, T2H_NOT_FOUND, "object 'spaceship' is not in the weight file's catalogue");
+  o = short_run("Pick up the mug.");
+  o.frames = 151;
+  fails(o, T2H_INVALID_ARGUMENT, "frames must be 0 (automatic) or 1 … 150, got 151");
+  o = short_run("Pick up the box.");
+  o.object_vertices = f.box.vertices.data();
+  o.object_vertex_count = f.box.vertex_count();
+  fails(o, T2H_INVALID_ARGUMENT, "t2h_generate: give options->object_vertices and object_triangles together, or neither");
+  const uint8_t top[8] = {};
+  o = short_run("Pick up the mug.");
+  o.object_vertex_top = top;
+  fails(o, T2H_INVALID_ARGUMENT, "t2h_generate: options->object_vertex_top needs object_vertices");
+  o.object_vertex_top = nullptr;
+  const uint32_t bad_triangle[3] = {0, 1, 8};
+  o.object_vertices = f.box.vertices.data();
+  o.object_vertex_count = f.box.vertex_count();
+  o.object_triangles = bad_triangle;
+  o.object_triangle_count = 1;
+  fails(o, T2H_INVALID_ARGUMENT, "object mesh: mesh triangle 0 uses vertex 8 of 8");
+
+  size_t count = 0;
+  CHECK(t2h_model_hand_faces(f.c, T2H_HAND_BOTH, nullptr, 0, &count, &err) == T2H_INVALID_ARGUMENT);
+  CHECK(std::string(err.message) == "t2h_model_hand_faces: side must be T2H_HAND_RIGHT or T2H_HAND_LEFT");
+
+  o = short_run("Pick up the mug.");
+  o.hand = T2H_HAND_RIGHT;
+  g = generate(f.c, o);
+  CHECK(t2h_generation_copy(g, T2H_ARRAY_LEFT_JOINTS, nullptr, 0, &count, &err) == T2H_NOT_FOUND);
+  CHECK(std::string(err.message) ==
+        "t2h_generation_copy: T2H_ARRAY_LEFT_JOINTS: the generation has no left hand (its hand type is right)");
+  CHECK(t2h_generation_array(g, t2h_array(13), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
+  CHECK(std::string(err.message) == "t2h_generation_array: there is no array 13");
+  t2h_generation_free(g);
+}
+
+TEST_CASE("a buffer too small is reported and left untouched") {
+  Fixture& f = fixture();
+  t2h_error err;
+  t2h_generation* g = generate(f.c, short_run("Pick up the mug with your right hand."));
+  size_t count = 0;
+  REQUIRE(t2h_generation_copy(g, T2H_ARRAY_OBJECT_PARAMS, nullptr, 0, &count, &err) == T2H_OK);
+  CHECK(count == 4 * 9);
+  std::vector<float> small(count - 1, -1.f);
+  CHECK(t2h_generation_copy(g, T2H_ARRAY_OBJECT_PARAMS, small.data(), small.size(), &count, &err) == T2H_BUFFER_TOO_SMALL);
+  CHECK(count == 4 * 9);
+  CHECK(std::string(err.message) == "T2H_ARRAY_OBJECT_PARAMS has 36 elements, the buffer holds 35: nothing was copied");
+  CHECK(small == std::vector<float>(35, -1.f));
+  uint8_t byte = 0;
+  CHECK(t2h_generation_glb(g, &byte, 1, &count, &err) == T2H_BUFFER_TOO_SMALL);
+  CHECK(count > 1000);
+  CHECK(byte == 0);
+  char text[8] = "";
+  CHECK(t2h_generation_json(g, text, sizeof text, &count, &err) == T2H_BUFFER_TOO_SMALL);
+  CHECK(text[0] == '\0');
+  uint32_t face = 0;
+  CHECK(t2h_model_hand_faces(f.c, T2H_HAND_LEFT, &face, 1, &count, &err) == T2H_BUFFER_TOO_SMALL);
+  CHECK(std::string(err.message).find("the hand's faces has") == 0);
+  CHECK(std::string(t2h_status_code_name(err.code)) == "buffer too small");
+  t2h_generation_free(g);
+}
+
+TEST_CASE("the progress callback sees every step and can cancel") {
+  Fixture& f = fixture();
+  struct Seen {
+    int64_t calls = 0, last_done = 0, total = 0, cancel_after = 0;
+  } seen;
+  t2h_generate_options o = short_run("Pick up the mug.");
+  o.progress = [](void* user, int64_t done, int64_t total) {
+    Seen& s = *static_cast<Seen*>(user);
+    s.calls += 1;
+    s.last_done = done;
+    s.total = total;
+    return s.calls == s.cancel_after ? 1 : 0;
+  };
+  o.progress_user = &seen;
+  t2h_generation_free(generate(f.c, o));
+  const int64_t steps = f.cpp.pipeline().schedule().steps();
+  CHECK(seen.calls == steps);
+  CHECK(seen.last_done == steps);
+  CHECK(seen.total == steps);
+  seen = Seen{};
+  o.steps = 20;  // a respaced run reports its own steps
+  t2h_generation_free(generate(f.c, o));
+  CHECK(seen.calls == 20);
+  CHECK(seen.total == 20);
+
+  seen = Seen{};
+  seen.cancel_after = 3;
+  t2h_error err;
+  t2h_generation* g = nullptr;
+  CHECK(t2h_generate(f.c, &o, &g, &err) == T2H_CANCELLED);
+  CHECK(g == nullptr);
+  CHECK(seen.calls == 3);
+  CHECK(std::string(err.message) == "sampler: cancelled by the progress callback after step 3 of 20");
+}
+
+TEST_CASE("no exception crosses the boundary; every code has a name") {
+  t2h_error err;
+  CHECK(t2h::detail::c_call(&err, []() -> t2h::detail::CStatus { throw std::bad_alloc(); }) == T2H_OUT_OF_MEMORY);
+  CHECK(std::string(err.message) == "out of memory");
+  CHECK(t2h::detail::c_call(&err, []() -> t2h::detail::CStatus { throw 1; }) == T2H_INTERNAL_ERROR);
+  CHECK(std::string(err.message).find("an unexpected C++ exception") == 0);
+  const char* names[] = {"ok", "invalid argument", "I/O error", "format error", "unsupported", "not found", "cancelled",
+                         "buffer too small", "out of memory", "internal error"};
+  for (int code = T2H_OK; code <= T2H_INTERNAL_ERROR; ++code) CHECK(std::string(t2h_status_code_name(t2h_status_code(code))) == names[code]);
+  CHECK(std::string(t2h_status_code_name(t2h_status_code(15))) == "unknown");
+}
