@@ -12,8 +12,13 @@
 #include <string>
 #include <vector>
 
+// The embedded default model: where `cmake --install` puts it, else the source tree's
+// copy (both set by examples/CMakeLists.txt).
 #ifndef T2H_DEFAULT_WEIGHTS
-#define T2H_DEFAULT_WEIGHTS "default.t2h.gguf"
+#define T2H_DEFAULT_WEIGHTS "text2hoi-default.t2h.gguf"
+#endif
+#ifndef T2H_SOURCE_WEIGHTS
+#define T2H_SOURCE_WEIGHTS T2H_DEFAULT_WEIGHTS
 #endif
 
 namespace {
@@ -25,14 +30,19 @@ const char* usage =
     "      Generates both hands and the object moving for TEXT and writes an animated\n"
     "      binary glTF (hands and object per frame at the model's frame rate, the contact\n"
     "      map as vertex colours on the object: blue = none, red = contact).\n"
-    "      --weights FILE     weight file (default: " T2H_DEFAULT_WEIGHTS ")\n"
+    "      --weights FILE     weight file (default: the embedded default model,\n"
+    "                         " T2H_DEFAULT_WEIGHTS " or " T2H_SOURCE_WEIGHTS ")\n"
     "      --object NAME      an object of the weight file's catalogue (default: chosen from\n"
     "                         TEXT by similarity among the catalogue's names)\n"
-    "      --object MESH      or a mesh file, .obj or .ply, in metres\n"
+    "      --object MESH      or a mesh file, .obj, .ply or .glb, in metres\n"
     "      --seed N           random seed, 0 … 2^64-1 (default 0): same seed, same result\n"
     "      --frames N         motion length in frames, 1 … the model's maximum (default:\n"
     "                         predicted from TEXT)\n"
     "      --hand H           left, right or both (default: predicted from TEXT)\n"
+    "      --steps N          diffusion steps, 2 … the schedule's (default: all, 1000 = the\n"
+    "                         release's DDPM); fewer run the respaced process, faster\n"
+    "      --sampler S        ddpm (default) or ddim, for fewer steps\n"
+    "      --eta X            DDIM's noise, 0 (default, deterministic) … 1\n"
     "      --no-refine        skip the hand refiner (the sampler's hands as they are)\n"
     "      --out FILE.glb     the animation (default text2hoi.glb)\n"
     "      --json FILE.json   also every per-frame value, joints and metadata as JSON\n"
@@ -58,10 +68,12 @@ int fail(const std::string& message) {
   return 1;
 }
 
-// One metadata value on one line; long arrays show their first items and the count.
+// One metadata value on one line; long arrays show their first items and the count, long
+// strings (a training manifest) their start and their length.
 std::string describe(const t2h::MetaValue& v) {
   switch (v.type) {
-    case t2h::MetaType::string: return "\"" + v.s + "\"";
+    case t2h::MetaType::string:
+      return v.s.size() <= 160 ? "\"" + v.s + "\"" : "\"" + v.s.substr(0, 120) + "...\" (" + std::to_string(v.s.size()) + " bytes)";
     case t2h::MetaType::boolean: return v.b ? "true" : "false";
     case t2h::MetaType::f32:
     case t2h::MetaType::f64: {
@@ -126,14 +138,14 @@ bool file_exists(const std::string& path) {
 }
 
 int generate(int argc, char** argv) {
-  std::string text, weights = T2H_DEFAULT_WEIGHTS, object, out = "text2hoi.glb", json;
+  std::string text, weights, object, out = "text2hoi.glb", json;
   t2h::GenerateOptions options;
   bool force = false, quiet = false, have_text = false;
   for (int i = 0; i < argc; ++i) {
     const std::string arg = argv[i];
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
     if (arg == "--weights" || arg == "--object" || arg == "--seed" || arg == "--frames" || arg == "--hand" || arg == "--out" ||
-        arg == "--json") {
+        arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta") {
       const char* v = value();
       if (!v) return bad_usage(arg + " needs a value");
       if (arg == "--weights") weights = v;
@@ -146,6 +158,24 @@ int generate(int argc, char** argv) {
         if (!parse_u64(v, frames) || frames < 1 || frames > 100000)
           return bad_usage(std::string("--frames must be a positive whole number, got '") + v + "'");
         options.frames = static_cast<int64_t>(frames);
+      }
+      if (arg == "--steps") {
+        uint64_t steps = 0;
+        if (!parse_u64(v, steps) || steps < 2 || steps > 100000)
+          return bad_usage(std::string("--steps must be a whole number 2 … the schedule's steps, got '") + v + "'");
+        options.steps = static_cast<int64_t>(steps);
+      }
+      if (arg == "--sampler") {
+        const std::string m = v;
+        if (m == "ddpm") options.sampler = t2h::SamplerMethod::ddpm;
+        else if (m == "ddim") options.sampler = t2h::SamplerMethod::ddim;
+        else return bad_usage("--sampler must be ddpm or ddim, got '" + m + "'");
+      }
+      if (arg == "--eta") {
+        char* end = nullptr;
+        const double eta = std::strtod(v, &end);
+        if (end == v || *end != '\0' || !(eta >= 0 && eta <= 1)) return bad_usage(std::string("--eta must be a number 0 … 1, got '") + v + "'");
+        options.ddim_eta = static_cast<float>(eta);
       }
       if (arg == "--hand") {
         const std::string h = v;
@@ -174,14 +204,15 @@ int generate(int argc, char** argv) {
   for (const std::string* path : {&out, &json})
     if (!path->empty() && !force && file_exists(*path)) return fail("'" + *path + "' exists: pass --force to replace it");
 
-  t2h::Result<t2h::Model> model = t2h::Model::open(weights);
-  if (!model) {
-    if (weights == T2H_DEFAULT_WEIGHTS && !file_exists(weights)) return fail("no --weights given and the default model '" + weights + "' is not there");
-    return fail(model.status().message());
+  if (weights.empty()) {
+    weights = file_exists(T2H_DEFAULT_WEIGHTS) ? T2H_DEFAULT_WEIGHTS : T2H_SOURCE_WEIGHTS;
+    if (!file_exists(weights)) return fail("no --weights given and the default model is not at '" T2H_DEFAULT_WEIGHTS "' or '" T2H_SOURCE_WEIGHTS "'");
   }
+  t2h::Result<t2h::Model> model = t2h::Model::open(weights);
+  if (!model) return fail(model.status().message());
   const t2h::Pipeline& pipeline = model->pipeline();
   t2h::TriangleMesh mesh;
-  if (has_extension(object, ".obj") || has_extension(object, ".ply")) {
+  if (has_extension(object, ".obj") || has_extension(object, ".ply") || has_extension(object, ".glb")) {
     t2h::Result<t2h::TriangleMesh> loaded = t2h::load_mesh(object);
     if (!loaded) return fail(loaded.status().message());
     mesh = std::move(*loaded);
@@ -192,7 +223,7 @@ int generate(int argc, char** argv) {
       std::string known;
       for (const std::string& n : names) known += (known.empty() ? "" : ", ") + n;
       return fail("unknown object '" + object + "' (the model's catalogue: " + (known.empty() ? "empty" : known) +
-                  "; or pass a .obj / .ply mesh)");
+                  "; or pass a .obj / .ply / .glb mesh)");
     }
     options.object.name = object;
   }

@@ -60,6 +60,16 @@ set_tests_properties(roundtrip_python_checks PROPERTIES FIXTURES_REQUIRED roundt
 if(T2H_PARITY_TESTS)
   add_test(NAME open_hand COMMAND ${PY} ${TOOLS}/tests/test_open_hand.py)
   add_test(NAME synth_data COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_synth.py)
+  add_test(NAME train_code COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_train.py)
+  # The whole training command at toy size (data, every stage, export), from a clean work
+  # folder; the CLI then runs on the file it wrote.
+  set(T2H_TRAIN_SMOKE ${T2H_FIXTURES}/train_smoke)
+  add_test(NAME train_smoke_clean COMMAND ${CMAKE_COMMAND} -E rm -rf ${T2H_TRAIN_SMOKE})
+  add_test(NAME train_default_smoke COMMAND ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}
+    -o ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf)
+  set_tests_properties(train_smoke_clean PROPERTIES FIXTURES_SETUP train_smoke_clean)
+  set_tests_properties(train_default_smoke PROPERTIES FIXTURES_REQUIRED train_smoke_clean FIXTURES_SETUP train_smoke
+    PASS_REGULAR_EXPRESSION "export: wrote .*smoke.t2h.gguf" TIMEOUT 900)
   add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
   add_test(NAME reference_state_dicts COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_reference_state_dicts.py)
   t2h_unit_test(test_ops unit/test_ops.cpp)
@@ -214,6 +224,33 @@ if(T2H_PARITY_TESTS)
     set_tests_properties(example_minimal example_custom_mesh example_batch example_streaming example_c_api PROPERTIES FIXTURES_REQUIRED demo_model)
     set_tests_properties(example_c_api_glb_valid PROPERTIES FIXTURES_REQUIRED c_api_glb)
   endif()
+endif()
+
+if(T2H_BUILD_EXAMPLES AND T2H_PARITY_TESTS)
+  add_test(NAME cli_generate_trained_smoke COMMAND text2hoi_cli generate "Open the lidded box with your left hand."
+    --weights ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --steps 20 --sampler ddim --out ${T2H_TRAIN_SMOKE}/smoke.glb
+    --json ${T2H_TRAIN_SMOKE}/smoke.json --force --quiet)
+  set_tests_properties(cli_generate_trained_smoke PROPERTIES FIXTURES_REQUIRED train_smoke
+    PASS_REGULAR_EXPRESSION "hand type: (left|right|both); object: [a-z ]+; length: [0-9]+ frames")
+endif()
+
+if(T2H_BUILD_EXAMPLES)
+  # The embedded default model (models/, found without --weights): README command (1)'s
+  # prompt, respaced to 50 steps; the text lookups must pick both hands and the mug.
+  set(T2H_DEFAULT_OUT ${T2H_FIXTURES}/default_model)
+  file(MAKE_DIRECTORY ${T2H_DEFAULT_OUT})
+  add_test(NAME default_model_generate COMMAND text2hoi_cli generate "Pass the mug from the left hand to the right hand."
+    --steps 50 --seed 1 --out ${T2H_DEFAULT_OUT}/pass.glb --json ${T2H_DEFAULT_OUT}/pass.json --force --quiet)
+  set_tests_properties(default_model_generate PROPERTIES FIXTURES_SETUP default_model_glb
+    PASS_REGULAR_EXPRESSION "hand type: both; object: mug; length: [0-9]+ frames")
+  add_test(NAME default_model_glb_valid COMMAND ${T2H_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/node/validate_gltf.mjs ${T2H_DEFAULT_OUT}/pass.glb)
+  set_tests_properties(default_model_glb_valid PROPERTIES FIXTURES_REQUIRED default_model_glb)
+  add_test(NAME default_model_articulated COMMAND text2hoi_cli generate "Open the lidded box with your right hand."
+    --steps 25 --sampler ddim --out ${T2H_DEFAULT_OUT}/open.glb --force --quiet)
+  set_tests_properties(default_model_articulated PROPERTIES
+    PASS_REGULAR_EXPRESSION "hand type: right; object: lidded box; length: [0-9]+ frames")
+  add_test(NAME default_model_inspect COMMAND text2hoi_cli inspect ${PROJECT_SOURCE_DIR}/models/text2hoi-default.t2h.gguf)
+  set_tests_properties(default_model_inspect PROPERTIES PASS_REGULAR_EXPRESSION "text2hoi\\.training\\.manifest")
 endif()
 
 if(T2H_BUILD_EXAMPLES)

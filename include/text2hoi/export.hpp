@@ -10,7 +10,7 @@
 // contact probability of the nearest sampled point as vertex colour (blue = none,
 // red = contact). Positions are metres in the model's frame; when the model's frame is
 // z-up (metadata text2hoi.dataset.up_axis = "z") they are turned to glTF's +Y up.
-// JSON: {"prompt", "seed", "model", "hand_type", "object", "frames", "fps", "timings_ms",
+// JSON: {"prompt", "seed", "model", "hand_type", "object_name", "frames", "fps", "timings_ms",
 // "object": {"params": [frames][9|10]}, "left"/"right": {"params", "coarse", "joints"},
 // "contact": {"points": [N][3], "probability": [N], "contact": [N]}} — arrays row-major,
 // frames first, as in pipeline.hpp.
@@ -170,7 +170,7 @@ inline std::string generation_json(const Pipeline& pipeline, const Generation& g
   };
   j.begin_object();
   j.key("prompt").value(info.prompt).key("seed").value(std::to_string(info.seed)).key("model").value(info.model);
-  j.key("hand_type").value(hand_type_name(g.hand_type)).key("object").value(g.object_name);
+  j.key("hand_type").value(hand_type_name(g.hand_type)).key("object_name").value(g.object_name);
   j.key("frames").value(g.frames).key("fps").value(pipeline.fps());
   j.key("units").value("metres; rot6d = first two rotation columns, row by row");
   j.key("timings_ms").begin_object().key("text").value(g.timings.text).key("object").value(g.timings.object);
