@@ -39,7 +39,8 @@ build=${T2H_BUILD_DIR:-build/bench}
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DT2H_BUILD_TESTS=OFF -DT2H_BUILD_EXAMPLES=OFF -DT2H_BUILD_BENCH=ON >/dev/null
 cmake --build "$build" -j "$(nproc)" --target t2h_bench
 
-# The WASM column: t2h_bench compiled with the WebAssembly build's flags, run by node.
+# The WASM column: t2h_bench compiled as the WebAssembly build compiles (its flags and
+# its BLAS kernels), run by node.
 notes=()
 wasm=""
 if [ ! -f wasm/flags.sh ]; then
@@ -51,7 +52,7 @@ else
   # emscripten 3.1.6 would fetch() the .wasm by path, which node 18+ refuses.
   if (export NODE_PATH=/usr/share/nodejs
       source wasm/flags.sh
-      emcc "${wasm_compile_flags[@]}" bench/bench.cpp -o build/bench-wasm/t2h_bench.js \
+      emcc "${wasm_compile_flags[@]}" bench/bench.cpp "${wasm_library_sources[@]}" -o build/bench-wasm/t2h_bench.js \
         -sENVIRONMENT=node -sNODERAWFS=1 -sWASM_ASYNC_COMPILATION=0 -sALLOW_MEMORY_GROWTH=1 -sMAXIMUM_MEMORY=4GB -sEXIT_RUNTIME=1
      ) >"$out/wasm_build.log" 2>&1; then
     wasm=build/bench-wasm/t2h_bench.js

@@ -19,12 +19,11 @@ export NODE_PATH=/usr/share/nodejs
 source wasm/flags.sh
 flags=(
   "${wasm_compile_flags[@]}"
-  -DEIGEN_USE_BLAS              # Eigen's float GEMM/GEMV: the SIMD kernels of wasm/src/blas_simd.cpp
   -lembind
   -sMODULARIZE=1 -sEXPORT_ES6=1 -sEXPORT_NAME=createText2HOI
   -sENVIRONMENT=web,worker      # node loads it too: wasm/index.js hands it the .wasm bytes
   -sFILESYSTEM=0                # every input arrives as bytes
   -sALLOW_MEMORY_GROWTH=1 -sINITIAL_MEMORY=64MB -sMAXIMUM_MEMORY=2GB
 )
-emcc "${flags[@]}" wasm/src/bindings.cpp wasm/src/blas_simd.cpp -o "$out/text2hoi.mjs"
+emcc "${flags[@]}" wasm/src/bindings.cpp "${wasm_library_sources[@]}" -o "$out/text2hoi.mjs"
 echo "wasm: wrote $out/text2hoi.mjs and $out/text2hoi.wasm ($(stat -c %s "$out/text2hoi.wasm") bytes)"
