@@ -39,9 +39,7 @@ sys.path.insert(0, TOOLS)
 import random_model  # noqa: E402
 import t2h_gguf  # noqa: E402
 from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
-from reference.cvae import ContactCVAE, LengthCVAE  # noqa: E402
 from reference.pipeline import HAND_PROMPTS  # noqa: E402
-from reference.pointnet import PointNetFeat  # noqa: E402
 from synth import dataset, hand as handlib, objects  # noqa: E402
 from train import bpe, cvaes, data as datalib, kinematics, loop, motion, refine, text_encoder  # noqa: E402
 

@@ -79,7 +79,7 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
             rot = rot6d_to_rotmat(preds[2][..., 3:9])
         out_l, out_r = refiner(inputs[0], inputs[1], b["valid_l"], b["valid_r"])
         vidx = torch.randperm(num_vertices, generator=gen)[:vertices_per_step]
-        simple, penet, pull, parts = 0.0, 0.0, 0.0, 0
+        simple, penet, pull = 0.0, 0.0, 0.0
         for side, out, key, mask in (("left", out_l, "x_lhand", "valid_l"), ("right", out_r, "x_rhand", "valid_r")):
             m = b[mask]
             if not bool(m.any()):
@@ -87,7 +87,7 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
             simple = simple + motion.masked_mse(out, b[key], m, w_hand)
             normals = b["normals"][m.nonzero()[:, 0]]
             pen, pl = surface_terms(hands, side, out[m], posed[m], normals, rot[m], vidx)
-            penet, pull, parts = penet + pen, pull + pl, parts + 1
+            penet, pull = penet + pen, pull + pl
         loss = simple + penet_weight * penet + contact_weight * pull
         return {"loss": loss, "simple": simple, "penet": penet, "contact": pull}
 
