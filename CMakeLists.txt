@@ -14,11 +14,13 @@ option(T2H_BUILD_BENCH "Build t2h_bench, the benchmark (bench/README.md)" ${T2H_
 option(T2H_BUILD_FUZZERS "Build the libFuzzer targets (clang)" OFF)
 option(T2H_SANITIZE "Build our programs with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(T2H_AVX2 "Build our programs with AVX2 + FMA when this machine runs them (Eigen's fast kernels)" ON)
+option(T2H_AVX512 "Build our programs with AVX-512 when this machine runs it (Eigen's 16-wide kernels; implies T2H_AVX2)" ON)
 option(T2H_PARITY_TESTS "Tests that compare against PyTorch (need python3-torch)" ON)
 option(T2H_WERROR "Treat compiler warnings as errors in our own targets" OFF)
 set(T2H_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with numpy (and torch for parity tests) used by the tests and tools")
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
 include(GNUInstallDirs)
 
 # The library: headers only.
@@ -28,22 +30,36 @@ target_include_directories(text2hoi INTERFACE
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_features(text2hoi INTERFACE cxx_std_17)
-target_link_libraries(text2hoi INTERFACE Eigen3::Eigen)
+target_link_libraries(text2hoi INTERFACE Eigen3::Eigen Threads::Threads)
 
 # Flags of the project's own programs (warnings, SIMD, sanitizers), not pushed onto library users.
 add_library(t2h_build_flags INTERFACE)
 target_compile_options(t2h_build_flags INTERFACE -Wall -Wextra -Wpedantic $<$<BOOL:${T2H_WERROR}>:-Werror>)
-# The library is header-only, so SIMD flags are each program's choice; ours use AVX2 + FMA
-# when the build machine executes them (an 8-wide Eigen GEMM is ~4x the SSE2 default).
-if(T2H_AVX2)
-  include(CheckCXXSourceRuns)
+# The library is header-only, so SIMD flags are each program's choice; ours use the widest
+# of AVX-512 and AVX2 + FMA that the build machine executes (Eigen's GEMM: AVX2 is ~4x the
+# SSE2 default, AVX-512 up to 2x AVX2 again where the cores have full-width units).
+include(CheckCXXSourceRuns)
+set(T2H_AVX512_FLAGS -mavx512f -mavx512dq -mavx512vl -mavx512bw -mavx2 -mfma)
+if(T2H_AVX512)
+  string(REPLACE ";" " " CMAKE_REQUIRED_FLAGS "${T2H_AVX512_FLAGS}")
+  check_cxx_source_runs("#include <immintrin.h>
+    int main() { __m512 a = _mm512_set1_ps(1.f); a = _mm512_fmadd_ps(a, a, a); return _mm512_reduce_add_ps(a) == 32.f ? 0 : 1; }" T2H_HAVE_AVX512)
+  unset(CMAKE_REQUIRED_FLAGS)
+endif()
+if(T2H_AVX2 OR T2H_AVX512)
   set(CMAKE_REQUIRED_FLAGS "-mavx2 -mfma")
   check_cxx_source_runs("#include <immintrin.h>
     int main() { __m256 a = _mm256_set1_ps(1.f); a = _mm256_fmadd_ps(a, a, a); return _mm256_cvtss_f32(a) == 2.f ? 0 : 1; }" T2H_HAVE_AVX2)
   unset(CMAKE_REQUIRED_FLAGS)
-  if(T2H_HAVE_AVX2)
-    target_compile_options(t2h_build_flags INTERFACE -mavx2 -mfma)
+endif()
+if(T2H_AVX512 AND T2H_HAVE_AVX512)
+  target_compile_options(t2h_build_flags INTERFACE ${T2H_AVX512_FLAGS})
+  # GCC 12's avx512fintrin.h trips its own -W(maybe-)uninitialized (GCC bug 105593, fixed in 13).
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    target_compile_options(t2h_build_flags INTERFACE -Wno-maybe-uninitialized -Wno-uninitialized)
   endif()
+elseif(T2H_HAVE_AVX2)
+  target_compile_options(t2h_build_flags INTERFACE -mavx2 -mfma)
 endif()
 if(T2H_SANITIZE)
   target_compile_options(t2h_build_flags INTERFACE -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)

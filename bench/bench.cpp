@@ -30,8 +30,8 @@
 // GFLOP/s = FLOPs / median time; the GEMM peak is the larger of the two GEMM rows, so
 // "fraction of the GEMM peak" compares the model with its own kernel on this machine.
 //
-// Threads: the library runs every stage on the calling thread (it has no thread pool
-// yet), so N is recorded for the comparison at N threads and the threads used are 1.
+// Threads: every row runs on one t2h::ThreadPool of N threads (parallel.hpp); a WebAssembly
+// build without pthreads has 1, which the report says.
 // Peak RSS: VmHWM of /proc/self/status (getrusage's ru_maxrss where /proc is missing),
 // over the whole run including the model file.
 #include <sys/resource.h>
@@ -166,10 +166,16 @@ int run(const Options& opt) {
   const t2h::RefinerConfig& rc = p.refiner().config();
   const int64_t frames = std::min<int64_t>(150, sizes.max_frames);
   const int64_t L100 = std::min<int64_t>(100, sizes.max_frames);
+  // Every stage below runs on one pool of N threads (1 in a WebAssembly build without
+  // pthreads), the generation too.
+  const int requested = opt.threads > 0 ? opt.threads : logical_cpus();
+  t2h::ThreadPool pool(requested);
+  const t2h::ParallelScope parallel(pool);
 
   // The object of the generation: a mesh file, a catalogue name, or the first catalogue
   // object with a mesh.
   t2h::GenerateOptions gen;
+  gen.pool = &pool;
   t2h::TriangleMesh mesh;
   if (is_mesh_path(opt.object)) {
     t2h::Result<t2h::TriangleMesh> loaded = t2h::load_mesh(opt.object);
@@ -287,7 +293,6 @@ int run(const Options& opt) {
   }
 
   // Report.
-  const int requested = opt.threads > 0 ? opt.threads : logical_cpus();
   const double rss = peak_rss_mib();
   const t2h::Result<std::string> general = model->file().get_string("general.name");
   const std::string name = general ? *general : "";
@@ -295,8 +300,7 @@ int run(const Options& opt) {
   std::printf("  denoiser D=%lld, %lld layers, %lld heads, FFN %lld; CLIP width %lld, %lld layers; refiner D=%lld, %lld layers\n",
               (long long)sizes.d_model, (long long)sizes.layers, (long long)sizes.heads, (long long)sizes.ffn,
               (long long)p.text_encoder().width(), (long long)p.text_encoder().layers(), (long long)rc.d_model, (long long)rc.layers);
-  std::printf("  %s, %d logical CPUs; threads: %d requested, 1 used (the library is single-threaded)\n", cpu_model().c_str(),
-              logical_cpus(), requested);
+  std::printf("  %s, %d logical CPUs; threads: %d requested, %d used\n", cpu_model().c_str(), logical_cpus(), requested, pool.threads());
   std::printf("\n  %-44s %12s %12s %5s %9s %8s\n", "stage", "median ms", "min ms", "runs", "GFLOP/s", "of peak");
   for (const Row& r : rows) {
     std::printf("  %-44s %12.3f %12.3f %5zu", r.label.c_str(), r.median(), r.min(), r.ms.size());
@@ -317,7 +321,7 @@ int run(const Options& opt) {
     j.key("clip_width").value(p.text_encoder().width()).key("clip_layers").value(p.text_encoder().layers());
     j.key("refiner_d_model").value(rc.d_model).key("refiner_layers").value(rc.layers).key("max_frames").value(sizes.max_frames);
     j.end_object();
-    j.key("threads_requested").value(requested).key("threads_used").value(1);
+    j.key("threads_requested").value(requested).key("threads_used").value(pool.threads());
     j.key("repeats").value(opt.repeats).key("steps").value(steps).key("frames").value(frames).key("prompt").value(kPrompt);
     j.key("rows").begin_array();
     for (const Row& r : rows) {

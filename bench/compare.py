@@ -98,7 +98,7 @@ def targets(res, cpp, torch, wasm):
     g = cpp["denoiser_step_150"]
     fraction = g["flops"] / g["median_ms"] * 1e-6 / res["cpp"]["gemm_peak_gflops"]
     out = [f"  target: generation ({steps} steps; the target's: 1000) >= 3x faster than PyTorch at the same threads: {speedup:.2f}x "
-           f"({'met' if speedup >= 3 else 'not met'}; C++ on {res['cpp']['threads_used']} thread, "
+           f"({'met' if speedup >= 3 else 'not met'}; C++ on {res['cpp']['threads_used']} threads, "
            f"PyTorch on {res['pytorch']['threads_used']})",
            f"  target: denoiser step (150 frames) >= 60 % of the GEMM peak: {100 * fraction:.0f} % "
            f"({'met' if fraction >= 0.6 else 'not met'})"]

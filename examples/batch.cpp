@@ -1,6 +1,7 @@
 // batch — many prompts on one model. A Model is immutable after open() and generate() is
-// const, so threads share one: here one thread per prompt (use a pool of
-// std::thread::hardware_concurrency() threads for long lists).
+// const, so threads share one: here one thread per prompt, each generation on its own
+// thread only (options.threads = 1; one generation on all CPUs is options.threads = 0).
+// For long lists use hardware_concurrency() such threads.
 //   example_batch MODEL.t2h.gguf [FRAMES]
 #include <text2hoi.hpp>
 
@@ -27,6 +28,7 @@ int main(int argc, char** argv) {
     options.text = prompt;
     options.seed = jobs.size();  // each prompt its own seed; the same seeds give the same batch
     options.frames = argc > 2 ? std::atoi(argv[2]) : 0;
+    options.threads = 1;
     jobs.push_back(std::async(std::launch::async, [&model, options] { return model->generate(options); }));
   }
   int failures = 0;

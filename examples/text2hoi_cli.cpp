@@ -43,7 +43,11 @@ const char* usage =
     "                         release's DDPM); fewer run the respaced process, faster\n"
     "      --sampler S        ddpm (default) or ddim, for fewer steps\n"
     "      --eta X            DDIM's noise, 0 (default, deterministic) … 1\n"
+    "      --guidance S       classifier-free guidance scale, 0 … 20 (default 1 = none);\n"
+    "                         above 1 follows TEXT more closely, twice the work per step\n"
     "      --no-refine        skip the hand refiner (the sampler's hands as they are)\n"
+    "      --threads N        threads to compute on, the result is the same for any N\n"
+    "                         (default 0 = one per CPU)\n"
     "      --out FILE.glb     the animation (default text2hoi.glb)\n"
     "      --json FILE.json   also every per-frame value, joints and metadata as JSON\n"
     "      --force            replace existing output files (by default they are kept)\n"
@@ -145,7 +149,8 @@ int generate(int argc, char** argv) {
     const std::string arg = argv[i];
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
     if (arg == "--weights" || arg == "--object" || arg == "--seed" || arg == "--frames" || arg == "--hand" || arg == "--out" ||
-        arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta") {
+        arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta" ||
+        arg == "--threads" || arg == "--guidance") {
       const char* v = value();
       if (!v) return bad_usage(arg + " needs a value");
       if (arg == "--weights") weights = v;
@@ -176,6 +181,19 @@ int generate(int argc, char** argv) {
         const double eta = std::strtod(v, &end);
         if (end == v || *end != '\0' || !(eta >= 0 && eta <= 1)) return bad_usage(std::string("--eta must be a number 0 … 1, got '") + v + "'");
         options.ddim_eta = static_cast<float>(eta);
+      }
+      if (arg == "--guidance") {
+        char* end = nullptr;
+        const double s = std::strtod(v, &end);
+        if (end == v || *end != '\0' || !(s >= 0 && s <= t2h::Denoiser::max_guidance))
+          return bad_usage(std::string("--guidance must be a number 0 … 20, got '") + v + "'");
+        options.guidance = static_cast<float>(s);
+      }
+      if (arg == "--threads") {
+        uint64_t threads = 0;
+        if (!parse_u64(v, threads) || threads > uint64_t(t2h::Pipeline::max_threads))
+          return bad_usage("--threads must be a whole number 0 … " + std::to_string(t2h::Pipeline::max_threads) + ", got '" + v + "'");
+        options.threads = static_cast<int>(threads);
       }
       if (arg == "--hand") {
         const std::string h = v;

@@ -3,7 +3,8 @@
 // text2hoi turns a text prompt and an object mesh into a 3D hand-object interaction
 // (both hands and the object moving over time) with the method of Text2HOI (CVPR 2024).
 // Every network runs in these headers on weights stored in one flat file (GGUF, see
-// weights_tools/FORMAT.md). Header-only, C++17; the only dependency is Eigen.
+// weights_tools/FORMAT.md). Header-only, C++17; the only dependencies are Eigen and the
+// standard library's threads.
 //
 // Quick start:
 //
@@ -21,6 +22,7 @@
 //     text2hoi/ops.hpp          GEMM, Linear, LayerNorm, BatchNorm, softmax, activations
 //     text2hoi/attention.hpp    multi-head self-attention with causal and key-padding masks
 //     text2hoi/rng.hpp          the seeded, counter-based generator behind every random draw
+//     text2hoi/parallel.hpp     the thread pool the stages share (same bits on any count)
 //     text2hoi/rotation.hpp     rot6d, axis-angle and 3×3 rotation helpers
 //   the flat file
 //     text2hoi/weights.hpp      the weight file: reader (mmap / caller bytes), writer, StageLoader
@@ -49,7 +51,8 @@
 //     text2hoi/c_api.h          opaque handles, status codes with messages, caller-sized buffers
 //
 // Build switches (define before including): T2H_ASSERT(cond) replaces assert() for
-// internal preconditions; T2H_NO_MMAP reads files into memory instead of mapping them.
+// internal preconditions; T2H_NO_MMAP reads files into memory instead of mapping them;
+// T2H_NO_THREADS starts no thread (every parallel part runs on the calling thread).
 #pragma once
 
 #include "text2hoi/status.hpp"
@@ -57,6 +60,7 @@
 #include "text2hoi/ops.hpp"
 #include "text2hoi/attention.hpp"
 #include "text2hoi/rng.hpp"
+#include "text2hoi/parallel.hpp"
 #include "text2hoi/rotation.hpp"
 #include "text2hoi/weights.hpp"
 #include "text2hoi/layers.hpp"

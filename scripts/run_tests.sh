@@ -14,9 +14,11 @@ ctest --test-dir "$build" --output-on-failure -j "$jobs"
 # The same suite built with clang under AddressSanitizer + UndefinedBehaviorSanitizer,
 # warnings as errors: the second supported compiler stays clean and no test touches
 # memory it should not. Tests labelled "slow" (full-length generations) run only above.
+# This build uses AVX2 + FMA even where the machine has AVX-512, so that both of Eigen's
+# kernel families are tested.
 clang_build=${build}-clang-sanitize
 CC=clang CXX=clang++ cmake -S . -B "$clang_build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DT2H_WERROR=ON -DT2H_SANITIZE=ON \
-  -DT2H_BUILD_TESTS=ON -DT2H_BUILD_EXAMPLES=ON -DT2H_BUILD_FUZZERS=ON
+  -DT2H_AVX512=OFF -DT2H_BUILD_TESTS=ON -DT2H_BUILD_EXAMPLES=ON -DT2H_BUILD_FUZZERS=ON
 cmake --build "$clang_build" -j "$jobs"
 
 # Each fuzz target for a bounded time from a copy of its seed corpus; any crash fails.
@@ -35,3 +37,18 @@ for target in weights mesh tokenizer; do
 done
 
 ctest --test-dir "$clang_build" --output-on-failure -j "$jobs" -LE slow
+
+# valgrind memcheck of README command (1)'s generation on the default model (3 respaced
+# steps, 2 threads): no invalid access, no use of uninitialised memory, no leak. valgrind
+# 3.19 cannot decode AVX-512, so this one program is built with AVX2 + FMA.
+valgrind_build=${build}-valgrind
+cmake -S . -B "$valgrind_build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DT2H_WERROR=ON -DT2H_AVX512=OFF -DT2H_BUILD_TESTS=OFF \
+  -DT2H_BUILD_EXAMPLES=ON -DT2H_BUILD_BENCH=OFF >/dev/null
+cmake --build "$valgrind_build" -j "$jobs" --target text2hoi_cli
+valgrind --error-exitcode=1 --leak-check=full --show-leak-kinds=definite,indirect,possible \
+  --errors-for-leak-kinds=definite,indirect,possible --log-file="$valgrind_build/memcheck.log" \
+  "$valgrind_build/examples/text2hoi" generate "Pass the mug from the left hand to the right hand." \
+  --weights models/text2hoi-default.t2h.gguf --steps 3 --threads 2 --quiet --force \
+  --out "$valgrind_build/memcheck.glb" --json "$valgrind_build/memcheck.json" ||
+  { tail -60 "$valgrind_build/memcheck.log"; echo "valgrind memcheck found errors (log: $valgrind_build/memcheck.log)"; exit 1; }
+echo "valgrind memcheck: $(grep -E 'ERROR SUMMARY' "$valgrind_build/memcheck.log" | sed 's/^==[0-9]*== //')"

@@ -5,6 +5,7 @@ set -euo pipefail
 
 packages=(
   cmake g++ clang make                 # build (g++ 12 and clang 14 are both supported)
+  valgrind                             # memcheck of a CLI generation (scripts/run_tests.sh)
   libeigen3-dev libglm-dev libnanoflann-dev doctest-dev
   python3 python3-numpy python3-torch  # weights_tools/ and the PyTorch parity tests
   python3-regex                        # CLIP's tokenizer split (reference/clip_tokenizer.py)

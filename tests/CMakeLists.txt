@@ -23,7 +23,7 @@ function(t2h_unit_test name)
   target_compile_definitions(${name} PRIVATE T2H_FIXTURE_DIR="${T2H_FIXTURES}" T2H_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endfunction()
 
-t2h_unit_test(test_core unit/test_status_tensor.cpp unit/test_float_codec.cpp unit/test_rotation.cpp)
+t2h_unit_test(test_core unit/test_status_tensor.cpp unit/test_float_codec.cpp unit/test_rotation.cpp unit/test_parallel.cpp)
 add_test(NAME core COMMAND test_core)
 
 t2h_unit_test(test_weights unit/test_weights.cpp)

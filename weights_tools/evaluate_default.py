@@ -1,7 +1,7 @@
 """The quality table of a text2hoi weight file on the synthetic held-out split (issue #4 section 5).
 
     /usr/bin/python3 weights_tools/evaluate_default.py --weights MODEL.t2h.gguf \\
-        --cli BUILD/examples/text2hoi --data /tmp/synth_data_10k --count 20 [--steps K] [--sampler ddim] \\
+        --cli BUILD/examples/text2hoi --data /tmp/synth_data_10k --count 20 [--steps K] [--sampler ddim] [--guidance S] \\
         [--json out.json]
 
 Text metrics on every held-out prompt (the weight file's text stages in the reference
@@ -55,6 +55,7 @@ def main(argv=None):
     ap.add_argument("--count", type=int, default=20, help="held-out items to generate (default 20)")
     ap.add_argument("--steps", type=int, default=None, help="pass --steps K to the CLI (respaced sampling)")
     ap.add_argument("--sampler", default=None, help="pass --sampler S to the CLI (ddpm or ddim)")
+    ap.add_argument("--guidance", type=float, default=None, help="pass --guidance S to the CLI (classifier-free guidance)")
     ap.add_argument("--seed", type=int, default=0, help="item i is generated with seed + i (default 0)")
     ap.add_argument("--processes", type=int, default=2, help="CLI runs at once (default 2)")
     ap.add_argument("--mm-prompts", type=int, default=2, help="items generated with several seeds (default 2)")
@@ -94,6 +95,7 @@ def main(argv=None):
         t = time.time()
         options = ["--steps", str(args.steps)] if args.steps else []
         options += ["--sampler", args.sampler] if args.sampler else []
+        options += ["--guidance", str(args.guidance)] if args.guidance is not None else []
         seconds = generate.run_all(args.cli, args.weights, list(runs.values()), args.processes, options)
         timing["generation"] = time.time() - t
         timing["per run"] = float(np.mean(seconds)) if seconds else 0.0
@@ -143,7 +145,8 @@ def main(argv=None):
         "model": weights.value("general.name"), "weights": os.path.abspath(args.weights), "machine": machine(),
         "command": " ".join(shlex.quote(a) for a in [sys.executable] + sys.argv),
         "data": os.path.abspath(args.data), "heldout": len(heldout), "items": len(items), "seed": args.seed,
-        "steps": f"{args.steps or weights.value('text2hoi.diffusion.steps')} ({args.sampler or 'default'} sampler)",
+        "steps": f"{args.steps or weights.value('text2hoi.diffusion.steps')} ({args.sampler or 'default'} sampler"
+                 f"{'' if args.guidance is None else f', guidance {args.guidance:g}'})",
         "text_agreement": f"{agree}/{len(items)} items (hand type and length)",
         "text": table.text_row(heldout, predictions, stages.object_names),
         "physical": {key: physical.summarize(frames[key]) for key, _ in table.ROWS if frames[key]},

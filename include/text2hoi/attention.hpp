@@ -16,10 +16,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <limits>
 #include <vector>
 
 #include "ops.hpp"
+#include "parallel.hpp"
 
 namespace t2h {
 
@@ -43,29 +43,32 @@ struct AttentionScratch {
   FloatBuffer qkv, keys, scores, context;
   std::vector<int64_t> key_index;
 
-  // Sizes the buffers for n tokens of width d (self_attention does it too).
-  void reserve(int64_t n, int64_t d) {
-    qkv.resize(static_cast<size_t>(n * 3 * d));
-    keys.resize(static_cast<size_t>(n * 2 * d));
-    scores.resize(static_cast<size_t>(n * n));
-    context.resize(static_cast<size_t>(n * d));
+  // Sizes the buffers for `sequences` sequences of n tokens of width d in `heads` heads
+  // (self_attention does it too).
+  void reserve(int64_t n, int64_t d, int64_t heads, int64_t sequences = 1) {
+    qkv.resize(static_cast<size_t>(sequences * n * 3 * d));
+    keys.resize(static_cast<size_t>(sequences * n * 2 * d));
+    scores.resize(static_cast<size_t>(sequences * heads * n * n));
+    context.resize(static_cast<size_t>(sequences * n * d));
     key_index.reserve(static_cast<size_t>(n));
   }
 };
 
-// out[n, D] = MultiheadAttention(x, x, x) for one sequence x[n, D]. out must not alias x.
-// Padded keys are left out of every product, so whatever a padded token holds (even
-// NaN) never reaches another token.
+// out[B·n, D] = MultiheadAttention(x, x, x) for B = `sequences` sequences of n tokens one
+// after the other in x[B·n, D] (a batch: the projections run on all B·n rows at once, the
+// attention within each sequence; the mask applies to every sequence). out must not
+// alias x. Padded keys are left out of every product, so whatever a padded token holds
+// (even NaN) never reaches another token.
 inline void self_attention(const AttentionWeights& w, const float* x, int64_t n, float* out, const AttentionMask& mask,
-                           AttentionScratch& scratch) {
+                           AttentionScratch& scratch, int64_t sequences = 1) {
   const int64_t d = w.width();
   const int64_t hd = d / w.heads;
-  T2H_ASSERT(hd * w.heads == d && w.in_proj_weight.shape[0] == 3 * d);
-  scratch.reserve(n, d);
-  linear(x, n, w.in_proj_weight, w.in_proj_bias.data, scratch.qkv.data());
+  T2H_ASSERT(hd * w.heads == d && w.in_proj_weight.shape[0] == 3 * d && sequences >= 1);
+  scratch.reserve(n, d, w.heads, sequences);
+  linear(x, sequences * n, w.in_proj_weight, w.in_proj_bias.data, scratch.qkv.data());
 
   // The keys and values: columns [D, 3D) of the projection, or with a padding mask
-  // the valid rows of them gathered into `keys` (m of them).
+  // the valid rows of them gathered into `keys` (m per sequence).
   const float* kv = scratch.qkv.data() + d;
   int64_t kv_stride = 3 * d, m = n;
   scratch.key_index.clear();
@@ -73,49 +76,48 @@ inline void self_attention(const AttentionWeights& w, const float* x, int64_t n,
     for (int64_t j = 0; j < n; ++j)
       if (mask.key_valid[j]) scratch.key_index.push_back(j);
     m = static_cast<int64_t>(scratch.key_index.size());
-    for (int64_t k = 0; k < m; ++k) {
-      const float* row = scratch.qkv.data() + scratch.key_index[size_t(k)] * 3 * d + d;
-      std::copy(row, row + 2 * d, scratch.keys.data() + k * 2 * d);
-    }
+    for (int64_t b = 0; b < sequences; ++b)
+      for (int64_t k = 0; k < m; ++k) {
+        const float* row = scratch.qkv.data() + (b * n + scratch.key_index[size_t(k)]) * 3 * d + d;
+        std::copy(row, row + 2 * d, scratch.keys.data() + (b * m + k) * 2 * d);
+      }
     kv = scratch.keys.data();
     kv_stride = 2 * d;
   }
   if (m == 0) {  // no key at all: every output row is the out_proj bias
-    std::fill(scratch.context.begin(), scratch.context.begin() + n * d, 0.f);
-    linear(scratch.context.data(), n, w.out_proj_weight, w.out_proj_bias.data, out);
+    std::fill(scratch.context.begin(), scratch.context.begin() + sequences * n * d, 0.f);
+    linear(scratch.context.data(), sequences * n, w.out_proj_weight, w.out_proj_bias.data, out);
     return;
   }
 
-  // Per head, Q, K and V are column blocks: strided maps, so both products are GEMMs.
+  // Per sequence and head, Q, K and V are column blocks: strided maps, so both products
+  // are GEMMs. The (sequence, head) pairs are independent: they run on the thread pool
+  // (parallel.hpp), each with its own block of scores.
   using Block = Eigen::Map<const RowMatrix, 0, Eigen::OuterStride<>>;
   using OutBlock = Eigen::Map<RowMatrix, 0, Eigen::OuterStride<>>;
   const float scale = 1.f / std::sqrt(static_cast<float>(hd));
-  const float masked = -std::numeric_limits<float>::infinity();
-  MatrixMap scores(scratch.scores.data(), n, m);
-  for (int h = 0; h < w.heads; ++h) {
-    const Block Q(scratch.qkv.data() + h * hd, n, hd, Eigen::OuterStride<>(3 * d));
-    const Block K(kv + h * hd, m, hd, Eigen::OuterStride<>(kv_stride)), V(kv + d + h * hd, m, hd, Eigen::OuterStride<>(kv_stride));
+  detail::parallel_for(sequences * w.heads, [&](int64_t piece) {
+    const int64_t b = piece / w.heads, h = piece % w.heads;
+    float* head_scores = scratch.scores.data() + piece * n * m;
+    MatrixMap scores(head_scores, n, m);
+    const float* keys = kv + b * m * kv_stride;
+    const Block Q(scratch.qkv.data() + b * n * 3 * d + h * hd, n, hd, Eigen::OuterStride<>(3 * d));
+    const Block K(keys + h * hd, m, hd, Eigen::OuterStride<>(kv_stride)), V(keys + d + h * hd, m, hd, Eigen::OuterStride<>(kv_stride));
     scores.noalias() = Q * K.transpose();
+    int64_t visible = m;  // keys query i sees: all, or with the causal mask those j <= i
+    if (mask.causal) visible = 0;
     for (int64_t i = 0; i < n; ++i) {
-      float* s = scratch.scores.data() + i * m;
-      float best = masked;
-      for (int64_t k = 0; k < m; ++k) {
-        const int64_t j = mask.key_valid ? scratch.key_index[size_t(k)] : k;
-        s[k] = !mask.causal || j <= i ? s[k] * scale : masked;
-        best = std::max(best, s[k]);
-      }
-      if (best == masked) {  // no visible key: a zero row of weights gives a zero output
-        std::fill(s, s + m, 0.f);
-        continue;
-      }
-      float sum = 0.f;
-      for (int64_t k = 0; k < m; ++k) sum += (s[k] = std::exp(s[k] - best));
-      const float inv = 1.f / sum;
-      for (int64_t k = 0; k < m; ++k) s[k] *= inv;
+      float* s = head_scores + i * m;
+      if (mask.causal)  // the kept keys are in order, so the visible ones are a prefix
+        while (visible < m && (mask.key_valid ? scratch.key_index[size_t(visible)] : visible) <= i) ++visible;
+      std::fill(s + visible, s + m, 0.f);
+      if (visible == 0) continue;  // no visible key: a zero row of weights gives a zero output
+      detail::ArrayMap(s, visible) *= scale;
+      softmax(s, visible);
     }
-    OutBlock(scratch.context.data() + h * hd, n, hd, Eigen::OuterStride<>(d)).noalias() = scores * V;
-  }
-  linear(scratch.context.data(), n, w.out_proj_weight, w.out_proj_bias.data, out);
+    OutBlock(scratch.context.data() + b * n * d + h * hd, n, hd, Eigen::OuterStride<>(d)).noalias() = scores * V;
+  });
+  linear(scratch.context.data(), sequences * n, w.out_proj_weight, w.out_proj_bias.data, out);
 }
 
 // The same with buffers of its own, for one-off calls.

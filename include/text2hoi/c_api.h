@@ -146,7 +146,11 @@ typedef struct t2h_generate_options {
                                      //   2 … T run the respaced process (sampler.hpp)
   t2h_sampler sampler;               // T2H_SAMPLER_DDPM or T2H_SAMPLER_DDIM
   float ddim_eta;                    // DDIM's noise η: 0 (deterministic) … 1
+  float guidance;                    // classifier-free guidance scale 0 … 20; 0 here means
+                                     //   1 = none (the release), so that all-zero = defaults
   int skip_refiner;                  // nonzero: the sampler's hands as they are
+  int threads;                       // 0 = one per CPU; 1 = the calling thread only; the
+                                     //   result is the same for any count
   t2h_progress_fn progress;          // may be NULL
   void* progress_user;               // passed to progress
 } t2h_generate_options;
@@ -351,6 +355,7 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
   o.sampler = c.sampler == T2H_SAMPLER_DDIM ? SamplerMethod::ddim : SamplerMethod::ddpm;
   o.steps = c.steps;
   o.ddim_eta = c.ddim_eta;
+  o.guidance = c.guidance == 0.f ? 1.f : c.guidance;
   o.text = c.text;
   o.object.name = c.object_name ? c.object_name : "";
   if (c.object_vertices) {
@@ -362,6 +367,7 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
   o.seed = c.seed;
   o.frames = c.frames;
   o.refine = c.skip_refiner == 0;
+  o.threads = c.threads;
   if (c.progress) o.progress = [fn = c.progress, user = c.progress_user](int64_t done, int64_t total) { return fn(user, done, total) == 0; };
   g.prompt = o.text;
   g.seed = o.seed;

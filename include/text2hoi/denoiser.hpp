@@ -28,6 +28,8 @@
 // masking (exact up to float rounding, and faster for short motions or one hand). The
 // sequence is [e | left tokens | right tokens | object tokens], present agents only.
 // prepare() computes once per generation every term that does not depend on t or x_t.
+// Classifier-free guidance (DenoiserCondition::guidance ≠ 1) appends the unconditional
+// sequence (condition token from zero text and object features) to the batch.
 //
 // Metadata (text2hoi.<prefix>.*, u32): d_model, layers, heads, ffn, hand_features,
 // object_features, text_features, object_condition, max_frames, pe_rows.
@@ -78,6 +80,11 @@ struct DenoiserCondition {
   int64_t frames = 0;             // L_hat, 0 … max_frames
   bool left_hand = true;
   bool right_hand = true;
+  // Classifier-free guidance scale s, 0 … max_guidance: x̂0 = x̂0(∅) + s · (x̂0(c) − x̂0(∅)),
+  // where ∅ is the release's dropped condition (text and object features all zero, as in
+  // training with condition dropout). 1 = the conditional pass alone (the release); any
+  // other value runs both passes as one batch of two sequences.
+  float guidance = 1.f;
 };
 
 // Per-generation state and buffers of one denoise() caller; reused across steps so that
@@ -95,10 +102,17 @@ class DenoiserWorkspace {
   Tensor time_in_, time_out_;  // [1, D] each
   Tensor head_input_;  // [frames, 2D]: [h_hand,l | h_obj,l]
   EncoderScratch encoder_;
+  // Guidance: the second sequence of the batch is the unconditional one.
+  float guidance_ = 1.f;
+  int64_t sequences_ = 1;
+  Tensor unconditional_row_;  // [1, D]: its condition token without the time term
+  Tensor unconditional_x0_;   // [motion_size]
 };
 
 class Denoiser {
  public:
+  static constexpr float max_guidance = 20.f;
+
   static Result<Denoiser> load(const WeightFile& file, const std::string& prefix = "texthom");
 
   const DenoiserSizes& sizes() const { return sizes_; }
@@ -168,18 +182,29 @@ inline Status Denoiser::prepare(const DenoiserCondition& c, DenoiserWorkspace& w
   if (c.frames < 0 || c.frames > s.max_frames)
     return Status(StatusCode::invalid_argument, "denoiser: motion length " + std::to_string(c.frames) + " is outside [0, " +
                                                     std::to_string(s.max_frames) + "]");
+  if (!(c.guidance >= 0.f && c.guidance <= max_guidance))
+    return Status(StatusCode::invalid_argument, "denoiser: guidance scale " + std::to_string(c.guidance) + " is outside [0, " +
+                                                    std::to_string(max_guidance) + "]");
   const int64_t d = s.d_model, frames = c.frames;
   ws.width_ = d;
+  ws.guidance_ = c.guidance;
+  ws.sequences_ = c.guidance == 1.f ? 1 : 2;
   ws.frames_ = frames;
   ws.left_ = c.left_hand;
   ws.right_ = c.right_hand;
   ws.tokens_ = 1 + frames * (1 + int64_t(c.left_hand) + int64_t(c.right_hand));
   ws.codes_.resize({ws.tokens_, d});
-  ws.sequence_.resize({ws.tokens_, d});
+  ws.sequence_.resize({ws.sequences_ * ws.tokens_, d});
   ws.time_in_.resize({1, d});
   ws.time_out_.resize({1, d});
   ws.head_input_.resize({frames, 2 * d});
-  encoder_.reserve(ws.encoder_, ws.tokens_);
+  encoder_.reserve(ws.encoder_, ws.tokens_, ws.sequences_);
+  if (ws.sequences_ == 2) {  // embed_text(0) + embed_obj(0) + PE[0]: the biases
+    ws.unconditional_row_.resize({1, d});
+    ws.unconditional_x0_.resize({s.motion_size()});
+    for (int64_t j = 0; j < d; ++j)
+      ws.unconditional_row_.data()[j] = embed_text_.bias.data[j] + embed_object_.bias.data[j] + pe_row(0)[j];
+  }
 
   // Condition token without its time term: embed_text(c) + embed_obj(F) + PE[0].
   float* row = ws.codes_.row(0);
@@ -233,19 +258,42 @@ inline Status Denoiser::denoise(const float* x_t, int64_t t, DenoiserWorkspace& 
   if (h_right) gemm_nt(x_right, in_right_.weight.data, h_right, frames, d, s.hand_features, true);
   gemm_nt(x_object, in_object_.weight.data, h_object, frames, d, s.object_features, true);
 
-  encoder_.forward(seq, ws.tokens_, {}, ws.encoder_);
+  if (ws.sequences_ == 2) {  // the unconditional sequence: the same but its first row
+    float* second = seq + ws.tokens_ * d;
+    std::copy(seq, seq + ws.tokens_ * d, second);
+    for (int64_t j = 0; j < d; ++j) second[j] = ws.unconditional_row_.data()[j] + ws.time_out_.data()[j];
+  }
 
-  auto hand_head = [&](const Linear& head, const float* h_hand, float* out) {
-    float* cat = ws.head_input_.data();
-    for (int64_t l = 0; l < frames; ++l) {
-      std::copy(h_hand + l * d, h_hand + (l + 1) * d, cat + l * 2 * d);
-      std::copy(h_object + l * d, h_object + (l + 1) * d, cat + l * 2 * d + d);
-    }
-    head(cat, frames, out);
+  encoder_.forward(seq, ws.tokens_, {}, ws.encoder_, ws.sequences_);
+
+  // The heads of sequence b write the motion layout at `out`.
+  auto heads = [&](int64_t b, float* out) {
+    const int64_t shift = b * ws.tokens_ * d;
+    const float* object = h_object + shift;
+    auto hand_head = [&](const Linear& head, const float* h_hand, float* hand_out) {
+      float* cat = ws.head_input_.data();
+      for (int64_t l = 0; l < frames; ++l) {
+        std::copy(h_hand + l * d, h_hand + (l + 1) * d, cat + l * 2 * d);
+        std::copy(object + l * d, object + (l + 1) * d, cat + l * 2 * d + d);
+      }
+      head(cat, frames, hand_out);
+    };
+    if (h_left) hand_head(out_left_, h_left + shift, out);
+    if (h_right) hand_head(out_right_, h_right + shift, out + s.right_offset());
+    out_object_(object, frames, out + s.object_offset());
   };
-  if (h_left) hand_head(out_left_, h_left, x0);
-  if (h_right) hand_head(out_right_, h_right, x0 + s.right_offset());
-  out_object_(h_object, frames, x0 + s.object_offset());
+  heads(0, x0);
+  if (ws.sequences_ == 2) {
+    float* u = ws.unconditional_x0_.data();
+    heads(1, u);
+    const float scale = ws.guidance_;
+    auto guide = [&](int64_t begin, int64_t count) {
+      for (int64_t i = begin; i < begin + count; ++i) x0[i] = u[i] + scale * (x0[i] - u[i]);
+    };
+    if (h_left) guide(0, frames * s.hand_features);
+    if (h_right) guide(s.right_offset(), frames * s.hand_features);
+    guide(s.object_offset(), frames * s.object_features);
+  }
   return ok_status();
 }
 

@@ -12,12 +12,14 @@
 // they are checked with T2H_ASSERT only.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "parallel.hpp"
 #include "tensor.hpp"
 
 namespace t2h {
@@ -26,14 +28,32 @@ using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::Ro
 using MatrixMap = Eigen::Map<RowMatrix>;
 using ConstMatrixMap = Eigen::Map<const RowMatrix>;
 
+namespace detail {
+using ArrayMap = Eigen::Map<Eigen::ArrayXf>;
+
+// Products of at least this many multiply-adds are cut into blocks of output columns
+// (128, or 256 from 1024 columns on: each block packs A again, so wide products take
+// wider blocks), which run on the thread pool. The cut depends on the sizes only, so
+// the result is the same whatever the number of threads (parallel.hpp).
+constexpr int64_t parallel_gemm_macs = int64_t(1) << 21;
+inline int64_t gemm_column_block(int64_t n) { return n >= 1024 ? 256 : 128; }
+}  // namespace detail
+
 // C[m,n] = A[m,k] · B[n,k]ᵀ (+ C when accumulate). B is a PyTorch-layout weight.
 inline void gemm_nt(const float* a, const float* b, float* c, int64_t m, int64_t n, int64_t k, bool accumulate = false) {
-  ConstMatrixMap A(a, m, k), B(b, n, k);
-  MatrixMap C(c, m, n);
-  if (accumulate)
-    C.noalias() += A * B.transpose();
-  else
-    C.noalias() = A * B.transpose();
+  const int64_t width = detail::gemm_column_block(n);
+  const int64_t blocks = m * n * k >= detail::parallel_gemm_macs ? (n + width - 1) / width : 1;
+  ConstMatrixMap A(a, m, k);
+  detail::parallel_for(blocks, [&](int64_t block) {
+    const int64_t first = block * width, cols = blocks == 1 ? n : std::min(width, n - first);
+    using Columns = Eigen::Map<RowMatrix, 0, Eigen::OuterStride<>>;
+    Columns C(c + first, m, cols, Eigen::OuterStride<>(n));
+    const ConstMatrixMap B(b + first * k, cols, k);
+    if (accumulate)
+      C.noalias() += A * B.transpose();
+    else
+      C.noalias() = A * B.transpose();
+  });
 }
 
 // C[m,n] = A[m,k] · B[k,n] (+ C when accumulate).
@@ -56,20 +76,21 @@ inline void linear(const float* x, int64_t n, const TensorView& weight, const fl
     MatrixMap(y, n, out).rowwise() += Eigen::Map<const Eigen::RowVectorXf>(bias, out);
 }
 
-// torch.nn.functional.layer_norm over the last dimension d (biased variance).
-// y may alias x.
+// torch.nn.functional.layer_norm over the last dimension d (biased variance), rows in
+// blocks of 32 on the thread pool. y may alias x.
 inline void layer_norm(const float* x, float* y, int64_t n, int64_t d, const float* gamma, const float* beta, float eps) {
-  for (int64_t r = 0; r < n; ++r) {
-    const float* xr = x + r * d;
-    float* yr = y + r * d;
-    double mean = 0, var = 0;
-    for (int64_t j = 0; j < d; ++j) mean += xr[j];
-    mean /= double(d);
-    for (int64_t j = 0; j < d; ++j) var += (xr[j] - mean) * (xr[j] - mean);
-    const float inv = static_cast<float>(1.0 / std::sqrt(var / double(d) + eps));
-    const float m = static_cast<float>(mean);
-    for (int64_t j = 0; j < d; ++j) yr[j] = (xr[j] - m) * inv * gamma[j] + beta[j];
-  }
+  using Row = Eigen::Map<const Eigen::ArrayXf>;
+  const Row g(gamma, d), b(beta, d);
+  constexpr int64_t rows_per_block = 32;
+  detail::parallel_for((n + rows_per_block - 1) / rows_per_block, [&](int64_t block) {
+    for (int64_t r = block * rows_per_block; r < std::min(n, (block + 1) * rows_per_block); ++r) {
+      const Row xr(x + r * d, d);
+      const float mean = xr.sum() / static_cast<float>(d);
+      const float var = (xr - mean).square().sum() / static_cast<float>(d);
+      const float inv = 1.f / std::sqrt(var + eps);
+      detail::ArrayMap(y + r * d, d) = (xr - mean) * inv * g + b;
+    }
+  });
 }
 
 // torch.nn.BatchNorm1d in eval mode on channels-last data x[n, c]: running statistics.
@@ -85,29 +106,66 @@ inline void batch_norm_eval(const float* x, float* y, int64_t n, int64_t c, cons
     for (int64_t j = 0; j < c; ++j) y[r * c + j] = x[r * c + j] * scale[j] + shift[j];
 }
 
+namespace detail {
+// erf for float, the rational approximation of Eigen's generic_fast_erf_float (absolute
+// error below 5e-7 against the exact function; PyTorch's vectorised CPU erf is an
+// approximation of the same order). Branch-free, so Eigen vectorises it.
+template <class Array>
+auto erf_approx(const Array& a) {
+  const auto x = a.cwiseMin(4.f).cwiseMax(-4.f);  // |x| > 4: erf is ±1 in float
+  const auto x2 = (x * x).eval();
+  auto p = (x2 * -2.72614225801306e-10f + 2.77068142495902e-08f).eval();
+  p = x2 * p + -2.10102402082508e-06f;
+  p = x2 * p + -5.69250639462346e-05f;
+  p = x2 * p + -7.34990630326855e-04f;
+  p = x2 * p + -2.95459980854025e-03f;
+  p = x2 * p + -1.60960333262415e-02f;
+  auto q = (x2 * -1.45660718464996e-05f + -2.13374055278905e-04f).eval();
+  q = x2 * q + -1.68282697438203e-03f;
+  q = x2 * q + -7.37332916720468e-03f;
+  q = x2 * q + -1.42647390514189e-02f;
+  return (x * p / q).eval();
+}
+
+// Applies f to x[0, n) in fixed-size chunks (the last one zero-padded), so the
+// temporaries of an Eigen expression live on the stack and stay in L1.
+template <class F>
+void in_chunks(float* x, int64_t n, F&& f) {
+  constexpr int64_t chunk = 256;
+  using Chunk = Eigen::Array<float, chunk, 1>;
+  for (int64_t i = 0; i < n; i += chunk) {
+    const int64_t count = std::min(chunk, n - i);
+    Chunk v = Chunk::Zero();
+    std::copy(x + i, x + i + count, v.data());
+    v = f(v);
+    std::copy(v.data(), v.data() + count, x + i);
+  }
+}
+}  // namespace detail
+
+// Softmax of x[0, count) in place (Eigen's vectorised exp); the max is subtracted first.
+inline void softmax(float* x, int64_t count) {
+  detail::ArrayMap v(x, count);
+  const float best = v.maxCoeff();
+  v = (v - best).exp();
+  v *= 1.f / v.sum();
+}
+
 // torch.softmax over the last dimension, in place.
 inline void softmax_rows(float* x, int64_t n, int64_t d) {
-  for (int64_t r = 0; r < n; ++r) {
-    float* xr = x + r * d;
-    float mx = xr[0];
-    for (int64_t j = 1; j < d; ++j) mx = std::max(mx, xr[j]);
-    float sum = 0;
-    for (int64_t j = 0; j < d; ++j) sum += (xr[j] = std::exp(xr[j] - mx));
-    const float inv = 1.f / sum;
-    for (int64_t j = 0; j < d; ++j) xr[j] *= inv;
-  }
+  for (int64_t r = 0; r < n; ++r) softmax(x + r * d, d);
 }
 
 // Element-wise activations, in place over n values.
 inline float sigmoid(float v) { return 1.f / (1.f + std::exp(-v)); }
 
-// torch.nn.GELU() (approximate='none'): x · Φ(x) with the exact error function.
+// torch.nn.GELU() (approximate='none'): x · Φ(x) = x/2 · (1 + erf(x/√2)), erf as above.
 inline void gelu(float* x, int64_t n) {
-  for (int64_t i = 0; i < n; ++i) x[i] = 0.5f * x[i] * (1.f + std::erf(x[i] * 0.70710678118654752440f));
+  detail::in_chunks(x, n, [](const auto& v) { return (0.5f * v * (1.f + detail::erf_approx(v * 0.70710678118654752440f))).eval(); });
 }
 // CLIP's QuickGELU: x · sigmoid(1.702 x).
 inline void quick_gelu(float* x, int64_t n) {
-  for (int64_t i = 0; i < n; ++i) x[i] = x[i] * sigmoid(1.702f * x[i]);
+  detail::in_chunks(x, n, [](const auto& v) { return (v / (1.f + (-1.702f * v).exp())).eval(); });
 }
 // torch.nn.SiLU: x · sigmoid(x).
 inline void silu(float* x, int64_t n) {

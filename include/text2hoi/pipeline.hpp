@@ -53,6 +53,7 @@
 #include "geometry.hpp"
 #include "hand.hpp"
 #include "lookup.hpp"
+#include "parallel.hpp"
 #include "mesh_io.hpp"
 #include "pointnet.hpp"
 #include "refiner.hpp"
@@ -85,9 +86,17 @@ struct GenerateOptions {
   int64_t steps = 0;
   SamplerMethod sampler = SamplerMethod::ddpm;
   float ddim_eta = 0.f;
+  // Classifier-free guidance scale (denoiser.hpp): 1 = none, the release; above 1 follows
+  // the text and object more closely, at twice the work per step.
+  float guidance = 1.f;
   // Called after every diffusion step with (steps done, total); returning false cancels
   // the generation (StatusCode::cancelled).
   std::function<bool(int64_t done, int64_t total)> progress;
+  // Threads of the generation, the calling one included: 0 = one per CPU, 1 = none
+  // started. The result does not depend on it (parallel.hpp). A caller that generates
+  // often passes a pool of its own instead, which then overrides `threads`.
+  int threads = 0;
+  ThreadPool* pool = nullptr;
 };
 
 struct HandMotion {
@@ -116,6 +125,7 @@ struct Generation {
 
 class Pipeline {
  public:
+  static constexpr int max_threads = 256;  // GenerateOptions::threads
   // Loads every stage from `file`, which must outlive the Pipeline (views, no copies).
   static Result<Pipeline> load(const WeightFile& file);
 
@@ -335,6 +345,12 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   if (options.frames < 0 || options.frames > sizes.max_frames)
     return Status(StatusCode::invalid_argument, "frames must be 0 (automatic) or 1 … " + std::to_string(sizes.max_frames) + ", got " +
                                                     std::to_string(options.frames));
+  if (options.threads < 0 || options.threads > max_threads)
+    return Status(StatusCode::invalid_argument, "threads must be 0 (one per CPU) or 1 … " + std::to_string(max_threads) + ", got " +
+                                                    std::to_string(options.threads));
+  std::optional<ThreadPool> own_pool;
+  if (!options.pool && options.threads != 1) own_pool.emplace(options.threads);
+  const ParallelScope parallel(options.pool ? options.pool : own_pool ? &*own_pool : nullptr);
   Generation g;
   const Rng rng(options.seed);
 
@@ -394,7 +410,7 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   // Diffusion.
   t0 = clock::now();
   const bool left = has_left_hand(g.hand_type), right = has_right_hand(g.hand_type);
-  const DenoiserCondition cond{c_text, condition.data(), g.frames, left, right};
+  const DenoiserCondition cond{c_text, condition.data(), g.frames, left, right, options.guidance};
   SamplerOptions sampler;
   sampler.seed = options.seed;
   sampler.steps = options.steps;

@@ -20,7 +20,7 @@
 // Step t = T−1 … 0 (release :240-279), all in float:
 //   x̂0 = f(x_t, t);  x_{t−1} = x̂0 · β_t √ᾱ_prev,t/(1 − ᾱ_t) + x_t · (1 − ᾱ_prev,t) √α_t/(1 − ᾱ_t)
 //                             + exp(½ log σ²_t) · ε_t,   with ε_0 = 0.
-// No clamping of x̂0, no guidance.
+// No clamping of x̂0. Classifier-free guidance happens inside f (DenoiserCondition::guidance).
 //
 // Fewer steps (SamplerOptions::steps = K, 2 ≤ K < T; 0 = all T):
 //   the steps kept are t_k = round(k (T − 1)/(K − 1)), k = 0 … K−1 (improved-diffusion's

@@ -14,6 +14,7 @@
 //                                            "seqTransEncoder.layers", layers, width, heads, ffn);
 //   enc.forward(x, n, mask);   // in place over x[n, width]
 //   enc.forward(x, n, mask, scratch);   // the same, reusing an EncoderScratch (loops)
+//   enc.forward(x, n, mask, scratch, 2);   // a batch of 2 sequences of n tokens in x[2n, width]
 //
 // Dropout is absent (inference). Sizes come from the caller, who reads them from the
 // weight file's metadata; every tensor shape is checked at load.
@@ -74,15 +75,15 @@ class TransformerEncoder {
   int64_t width() const { return width_; }
   size_t layers() const { return layers_.size(); }
 
-  // Sizes `scratch` for n tokens (forward does it too; doing it first keeps
-  // allocation out of a loop of forward calls).
-  void reserve(EncoderScratch& scratch, int64_t n) const {
-    const int64_t d = width_;
+  // Sizes `scratch` for `sequences` sequences of n tokens (forward does it too; doing it
+  // first keeps allocation out of a loop of forward calls).
+  void reserve(EncoderScratch& scratch, int64_t n, int64_t sequences = 1) const {
+    const int64_t d = width_, rows = sequences * n;
     const int64_t ffn = layers_.empty() ? 0 : layers_[0].ffn_in.out_features();
-    scratch.attention.reserve(n, d);
-    scratch.a.resize(static_cast<size_t>(n * d));
-    scratch.h.resize(static_cast<size_t>(n * ffn));
-    scratch.b.resize(static_cast<size_t>(n * d));
+    scratch.attention.reserve(n, d, layers_.empty() ? 1 : layers_[0].attention.heads, sequences);
+    scratch.a.resize(static_cast<size_t>(rows * d));
+    scratch.h.resize(static_cast<size_t>(rows * ffn));
+    scratch.b.resize(static_cast<size_t>(rows * d));
   }
 
   // Runs every layer in place over x[n, width].
@@ -90,34 +91,36 @@ class TransformerEncoder {
     EncoderScratch scratch;
     forward(x, n, mask, scratch);
   }
-  void forward(float* x, int64_t n, const AttentionMask& mask, EncoderScratch& scratch) const {
-    const int64_t d = width_;
+  // The same over a batch: `sequences` sequences of n tokens one after the other in
+  // x[sequences · n, width], each attending within itself only.
+  void forward(float* x, int64_t n, const AttentionMask& mask, EncoderScratch& scratch, int64_t sequences = 1) const {
+    const int64_t d = width_, rows = sequences * n;
     const int64_t ffn = layers_.empty() ? 0 : layers_[0].ffn_in.out_features();
-    reserve(scratch, n);
+    reserve(scratch, n, sequences);
     FloatBuffer& a = scratch.a;
     FloatBuffer& h = scratch.h;
     FloatBuffer& b = scratch.b;
     for (const EncoderLayer& l : layers_) {
       if (style_ == EncoderStyle::torch_post_norm) {
-        self_attention(l.attention, x, n, a.data(), mask, scratch.attention);
-        add(x, a.data(), n * d);
-        l.norm_attention(x, n);
-        l.ffn_in(x, n, h.data());
-        gelu(h.data(), n * ffn);
-        l.ffn_out(h.data(), n, a.data());
-        add(x, a.data(), n * d);
-        l.norm_ffn(x, n);
+        self_attention(l.attention, x, n, a.data(), mask, scratch.attention, sequences);
+        add(x, a.data(), rows * d);
+        l.norm_attention(x, rows);
+        l.ffn_in(x, rows, h.data());
+        gelu(h.data(), rows * ffn);
+        l.ffn_out(h.data(), rows, a.data());
+        add(x, a.data(), rows * d);
+        l.norm_ffn(x, rows);
       } else {
-        std::copy(x, x + n * d, b.begin());
-        l.norm_attention(b.data(), n);
-        self_attention(l.attention, b.data(), n, a.data(), mask, scratch.attention);
-        add(x, a.data(), n * d);
-        std::copy(x, x + n * d, b.begin());
-        l.norm_ffn(b.data(), n);
-        l.ffn_in(b.data(), n, h.data());
-        quick_gelu(h.data(), n * ffn);
-        l.ffn_out(h.data(), n, a.data());
-        add(x, a.data(), n * d);
+        std::copy(x, x + rows * d, b.begin());
+        l.norm_attention(b.data(), rows);
+        self_attention(l.attention, b.data(), n, a.data(), mask, scratch.attention, sequences);
+        add(x, a.data(), rows * d);
+        std::copy(x, x + rows * d, b.begin());
+        l.norm_ffn(b.data(), rows);
+        l.ffn_in(b.data(), rows, h.data());
+        quick_gelu(h.data(), rows * ffn);
+        l.ffn_out(h.data(), rows, a.data());
+        add(x, a.data(), rows * d);
       }
     }
   }

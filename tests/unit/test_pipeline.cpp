@@ -156,6 +156,41 @@ TEST_CASE("one Model used from 4 threads at once gives what it gives used in tur
   CHECK(in_turn[0].object_params.values() != in_turn[1].object_params.values());  // another seed, another motion
 }
 
+TEST_CASE("1, 2 or 3 threads, an own pool or a shared one: the same bits") {
+  Fixture& f = fixture();
+  t2h::GenerateOptions options = f.options;
+  options.frames = 12;
+  options.hand = t2h::HandType::both;
+  options.threads = 1;
+  auto one = f.model.generate(options);
+  REQUIRE_MESSAGE(one, one.status().message());
+  for (int threads : {2, 3}) {
+    options.threads = threads;
+    auto g = f.model.generate(options);
+    REQUIRE_MESSAGE(g, g.status().message());
+    check_identical(*one, *g);
+  }
+  // One pool shared by two callers at once: one of them gets it, the other runs alone.
+  t2h::ThreadPool pool(2);
+  options.pool = &pool;
+  std::vector<t2h::Result<t2h::Generation>> shared(2, t2h::Status(t2h::StatusCode::cancelled, "not run"));
+  std::vector<std::thread> callers;
+  for (size_t i = 0; i < shared.size(); ++i) callers.emplace_back([&, i] { shared[i] = f.model.generate(options); });
+  for (auto& t : callers) t.join();
+  for (auto& g : shared) {
+    REQUIRE_MESSAGE(g, g.status().message());
+    check_identical(*one, *g);
+  }
+  options.pool = nullptr;
+  for (int bad : {-1, t2h::Pipeline::max_threads + 1}) {
+    options.threads = bad;
+    auto g = f.model.generate(options);
+    REQUIRE(!g);
+    CHECK(g.status().code() == t2h::StatusCode::invalid_argument);
+    CHECK(g.status().message().find("threads") != std::string::npos);
+  }
+}
+
 TEST_CASE("overrides, cancellation and bad options") {
   Fixture& f = fixture();
   t2h::GenerateOptions options = f.options;

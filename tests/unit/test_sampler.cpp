@@ -49,8 +49,8 @@ void check_sampling(const t2h::WeightFile& file, const t2h::Denoiser& net, const
   REQUIRE(expected.numel() == net.sizes().motion_size());
   t2h::SamplerOptions options;
   options.seed = static_cast<uint64_t>((*p)[3]);
-  const t2h::TensorView how = part(file, c + ".sampler");  // [steps (0 = all), ddim?, eta]
-  REQUIRE(how.numel() == 3);
+  const t2h::TensorView how = part(file, c + ".sampler");  // [steps (0 = all), ddim?, eta, guidance]
+  REQUIRE(how.numel() == 4);
   options.steps = static_cast<int64_t>(how.data[0]);
   options.method = how.data[1] != 0 ? t2h::SamplerMethod::ddim : t2h::SamplerMethod::ddpm;
   options.ddim_eta = how.data[2];
@@ -63,8 +63,9 @@ void check_sampling(const t2h::WeightFile& file, const t2h::Denoiser& net, const
   };
   std::vector<float> motion(size_t(expected.numel()), -1.f);
   const auto start = std::chrono::steady_clock::now();
-  const t2h::Status s = t2h::sample(net, schedule, {part(file, c + ".text").data, part(file, c + ".object").data, (*p)[0], (*p)[1] != 0, (*p)[2] != 0},
-                                    options, motion.data());
+  const t2h::DenoiserCondition condition{part(file, c + ".text").data, part(file, c + ".object").data, (*p)[0], (*p)[1] != 0,
+                                         (*p)[2] != 0, how.data[3]};
+  const t2h::Status s = t2h::sample(net, schedule, condition, options, motion.data());
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   REQUIRE_MESSAGE(s, s.message());
   CHECK(calls == steps);
@@ -156,6 +157,11 @@ TEST_CASE("sampler: fewer steps (respaced DDPM, DDIM) vs PyTorch with the same n
   for (const char* name : {"small_ddpm_25", "small_ddim_10", "small_ddim_eta"}) check_sampling(fixture(), small_model(), full, name);
 }
 
+TEST_CASE("sampler: classifier-free guidance vs PyTorch") {
+  const t2h::Schedule full = load_schedule(fixture(), "diffusion");
+  for (const char* name : {"small_guided", "small_guided_zero"}) check_sampling(fixture(), small_model(), full, name);
+}
+
 TEST_CASE("schedule: respacing") {
   const t2h::Schedule full = load_schedule(fixture(), "diffusion");
   t2h::Result<t2h::Schedule> r = full.respaced(10);
@@ -203,6 +209,13 @@ TEST_CASE("sampler: cancel, bad arguments") {
   t2h::DenoiserCondition bad = cond;
   bad.frames = net.sizes().max_frames + 1;
   CHECK(t2h::sample(net, schedule, bad, {}, motion.data()).code() == t2h::StatusCode::invalid_argument);
+  for (float guidance : {-0.5f, t2h::Denoiser::max_guidance + 1, NAN}) {
+    bad = cond;
+    bad.guidance = guidance;
+    s = t2h::sample(net, schedule, bad, {}, motion.data());
+    CHECK(s.code() == t2h::StatusCode::invalid_argument);
+    CHECK(s.message().find("guidance") != std::string::npos);
+  }
 
   for (int64_t steps : {int64_t(-1), int64_t(1), int64_t(51)}) {
     t2h::SamplerOptions o;

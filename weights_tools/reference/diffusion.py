@@ -161,14 +161,20 @@ class Schedule:
 
 
 def texthom_denoiser(model, obj_feat, enc_text, valid_mask_lhand=None, valid_mask_rhand=None,
-                     valid_mask_obj=None):
-    """Wrap a TextHOM for ``Schedule.sample``: t is broadcast to a [B] long tensor."""
+                     valid_mask_obj=None, guidance=1.0):
+    """Wrap a TextHOM for ``Schedule.sample``: t is broadcast to a [B] long tensor.
+    guidance: classifier-free guidance scale s, x0 = x0(0) + s (x0(c) - x0(0)) where x0(0)
+    has the dropped condition (force_mask: zero text and object features); 1 = none."""
 
     def denoise(xs, t):
         x_lhand, x_rhand, x_obj = xs
         ts = torch.full((x_obj.shape[0],), int(t), dtype=torch.long, device=x_obj.device)
-        return model(x_lhand, x_rhand, x_obj, obj_feat, ts, enc_text,
-                     valid_mask_lhand, valid_mask_rhand, valid_mask_obj)
+        args = (x_lhand, x_rhand, x_obj, obj_feat, ts, enc_text, valid_mask_lhand, valid_mask_rhand, valid_mask_obj)
+        cond = model(*args)
+        if guidance == 1.0:
+            return cond
+        uncond = model(*args, force_mask=True)
+        return tuple(u + guidance * (c - u) for c, u in zip(cond, uncond))
 
     return denoise
 

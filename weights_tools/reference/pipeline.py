@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from . import geometry, rng
-from .diffusion import Schedule
+from .diffusion import Schedule, texthom_denoiser
 from .refiner import assemble_refiner_input, transform_object_points
 
 HAND_PROMPTS = ("A photo of right hand", "A photo of left hand", "A photo of both hands")
@@ -83,9 +83,10 @@ def object_condition(m, vertices, triangles, seed, c_text, vertex_top=None):
 
 @torch.no_grad()
 def generate(m, text, vertices, triangles, seed, hand_type=None, frames=None, vertex_top=None, steps=0, method="ddpm",
-             eta=0.0):
+             eta=0.0, guidance=1.0):
     """One generation. Returns a dict of numpy arrays and values (see the keys below).
-    steps / method / eta: the sampler (0 = all the schedule's steps; "ddpm" or "ddim")."""
+    steps / method / eta: the sampler (0 = all the schedule's steps; "ddpm" or "ddim").
+    guidance: classifier-free guidance scale (texthom_denoiser); 1 = none."""
     c_text = encode_text(m, text)
     hand_type = hand_type or choose_hand_type(m, c_text)
 
@@ -111,9 +112,7 @@ def generate(m, text, vertices, triangles, seed, hand_type=None, frames=None, ve
     left_valid = valid if hand_type in ("left", "both") else none
     right_valid = valid if hand_type in ("right", "both") else none
 
-    def denoise(xs, t):
-        ts = torch.full((1,), int(t), dtype=torch.long)
-        return m.texthom(xs[0], xs[1], xs[2], obj_feat, ts, c_text, left_valid, right_valid, valid)
+    denoise = texthom_denoiser(m.texthom, obj_feat, c_text, left_valid, right_valid, valid, guidance)
 
     x_T = motion_noise(seed, rng.INITIAL_MOTION, 0, sizes)
     schedule = m.schedule.respaced(steps or m.schedule.T)

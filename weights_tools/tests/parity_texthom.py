@@ -18,7 +18,7 @@ Cases, as tensors "case.<name>.<part>":
               positions, 0 elsewhere). The reference masks padded keys; each case is run
               twice with different garbage to show the valid outputs do not depend on it.
   sample.*    text, object, params i64 [frames, left, right, seed], sampler f32 [steps
-              (0 = all), ddim?, eta], expected: the reference's loop (Schedule.respaced(steps)
+              (0 = all), ddim?, eta, guidance], expected: the reference's loop (Schedule.respaced(steps)
               .sample) replaying the noise of rng.hpp
               (x_T from stream 3 at its motion-layout index, step t's noise from stream 4
               at t * motion_size + index).
@@ -120,7 +120,8 @@ def denoise_case(put, name, model, layout, n, left, right, t, gen):
     put(f"case.denoise.{name}", params=np.array([n, left, right, t], np.int64))
 
 
-def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen, steps=0, method="ddpm", eta=0.0):
+def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen, steps=0, method="ddpm", eta=0.0,
+                guidance=1.0):
     text = torch.randn(1, model.embed_text.in_features, generator=gen)
     obj = torch.randn(1, model.embed_obj.in_features, generator=gen)
     size = layout.size
@@ -129,17 +130,17 @@ def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen, s
     def noise(t):
         return layout.split(rng.normal(seed, rng.STEP_NOISE, t * size, size))
 
-    denoise = diffusion.texthom_denoiser(model, obj, text, *layout.masks(n, left, right))
+    denoise = diffusion.texthom_denoiser(model, obj, text, *layout.masks(n, left, right), guidance=guidance)
     start = time.perf_counter()
     with torch.no_grad():
         out = schedule.respaced(steps or schedule.T).sample(denoise, x_T, noise, method=method, eta=eta)
     seconds = time.perf_counter() - start
-    print(f"  sample.{name}: T {schedule.T}, steps {steps or schedule.T} {method} eta {eta}, frames {n}, "
+    print(f"  sample.{name}: T {schedule.T}, steps {steps or schedule.T} {method} eta {eta} guidance {guidance}, frames {n}, "
           f"hands {int(left)}{int(right)}: reference {seconds:.1f} s")
     expected = np.where(layout.valid(n, left, right), layout.join(out), 0.0)
     put(f"case.sample.{name}", text=text[0], object=obj[0], expected=expected)
     put(f"case.sample.{name}", params=np.array([n, left, right, seed], np.int64))
-    put(f"case.sample.{name}", sampler=np.array([steps, method == "ddim", eta], np.float32))
+    put(f"case.sample.{name}", sampler=np.array([steps, method == "ddim", eta, guidance], np.float32))
 
 
 class Override:
@@ -213,6 +214,9 @@ def main(out_path, slow):
     sample_case(put, "small_ddpm_25", small, lay, full, 9, True, True, 11, gen, steps=25)
     sample_case(put, "small_ddim_10", small, lay, full, 6, False, True, 5, gen, steps=10, method="ddim")
     sample_case(put, "small_ddim_eta", small, lay, full, 12, True, False, 99, gen, steps=37, method="ddim", eta=0.5)
+    # Classifier-free guidance: the conditional and unconditional passes, combined.
+    sample_case(put, "small_guided", small, lay, full, 10, True, True, 3, gen, steps=20, method="ddim", guidance=2.5)
+    sample_case(put, "small_guided_zero", small, lay, full, 7, False, True, 4, gen, steps=12, guidance=0.0)
 
     coefficients = torch.stack([torch.stack([*full.posterior_coefficients(t), full.posterior_std(t)])
                                 for t in range(full.T)])

@@ -1,0 +1,206 @@
+// text2hoi/parallel.hpp — the small persistent thread pool the stages share.
+//
+//   t2h::ThreadPool pool(4);                 // the calling thread + 3 workers
+//   {
+//     t2h::ParallelScope use(pool);          // stages called on this thread use the pool
+//     denoiser.denoise(...);                 // its GEMMs and attention heads run on 4 threads
+//   }
+//   options.threads = 4;                     // or: Model::generate makes a pool of its own
+//   options.pool = &pool;                    //     or uses yours (kept across generations)
+//
+// Results do not depend on the number of threads: work is cut into pieces by the sizes
+// of the problem alone (never by the thread count) and each piece is computed the same
+// way wherever it runs, so 1, 2 or 16 threads give the same bits.
+//
+// A pool serves one parallel_for at a time. A second thread that calls it while it is
+// busy, or a task that calls it again from inside, runs its pieces itself, in order —
+// the same result, no deadlock. Workers spin for a short while after a job (the stages
+// issue many small ones back to back) and then sleep on a condition variable.
+//
+// T2H_NO_THREADS (defined by the build, or implied by WebAssembly without pthreads):
+// ThreadPool starts no worker and every parallel_for runs on the calling thread.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <exception>
+#include <mutex>
+#include <thread>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#if defined(__EMSCRIPTEN__) && !defined(__EMSCRIPTEN_PTHREADS__) && !defined(T2H_NO_THREADS)
+#define T2H_NO_THREADS
+#endif
+
+namespace t2h {
+
+class ThreadPool {
+ public:
+  // `threads` counts the calling thread: 1 (or less) starts no worker. 0 = one per CPU.
+  explicit ThreadPool(int threads = 0);
+  ~ThreadPool();
+  ThreadPool(const ThreadPool&) = delete;
+  ThreadPool& operator=(const ThreadPool&) = delete;
+
+  int threads() const { return static_cast<int>(workers_.size()) + 1; }
+
+  // Calls task(i) for every i in [0, count), on the workers and the calling thread, and
+  // returns when all are done. An exception thrown by a task is rethrown here (the first
+  // one; the other pieces still run).
+  template <class Task>
+  void parallel_for(int64_t count, Task&& task) {
+    using Plain = std::remove_reference_t<Task>;
+    auto call = [](void* context, int64_t i) { (*static_cast<Plain*>(context))(i); };
+    run(count, call, const_cast<void*>(static_cast<const void*>(&task)));
+  }
+
+  static int hardware_threads() {
+#ifdef T2H_NO_THREADS
+    return 1;
+#else
+    const unsigned n = std::thread::hardware_concurrency();
+    return n == 0 ? 1 : static_cast<int>(n);
+#endif
+  }
+
+ private:
+  using Call = void (*)(void*, int64_t);
+  void run(int64_t count, Call call, void* context);
+  void work_on_job();
+  void worker_loop();
+
+  std::vector<std::thread> workers_;
+  std::atomic<bool> busy_{false};
+  // The job: published by bumping epoch_ (release), read after seeing it (acquire).
+  Call call_ = nullptr;
+  void* context_ = nullptr;
+  int64_t count_ = 0;
+  std::atomic<int64_t> next_{0};
+  std::atomic<int> finished_{0};
+  std::atomic<uint64_t> epoch_{0};
+  std::exception_ptr error_;
+  std::mutex error_mutex_;
+  // Sleeping workers wait here; stop_ ends them.
+  std::mutex sleep_mutex_;
+  std::condition_variable wake_;
+  bool stop_ = false;
+};
+
+namespace detail {
+inline ThreadPool*& current_pool() {
+  thread_local ThreadPool* pool = nullptr;
+  return pool;
+}
+
+// task(i) for i in [0, count) on the pool of this thread's ParallelScope, or in order
+// here when there is none.
+template <class Task>
+void parallel_for(int64_t count, Task&& task) {
+  if (ThreadPool* pool = current_pool(); pool && count > 1 && pool->threads() > 1)
+    pool->parallel_for(count, task);
+  else
+    for (int64_t i = 0; i < count; ++i) task(i);
+}
+}  // namespace detail
+
+// While alive, stages called on this thread run their parallel parts on `pool`
+// (nullptr: on this thread only). Scopes nest; the previous pool comes back at the end.
+class ParallelScope {
+ public:
+  explicit ParallelScope(ThreadPool* pool) : previous_(detail::current_pool()) { detail::current_pool() = pool; }
+  explicit ParallelScope(ThreadPool& pool) : ParallelScope(&pool) {}
+  ~ParallelScope() { detail::current_pool() = previous_; }
+  ParallelScope(const ParallelScope&) = delete;
+  ParallelScope& operator=(const ParallelScope&) = delete;
+
+ private:
+  ThreadPool* previous_;
+};
+
+// ----------------------------------------------------------------------------------
+// Implementation
+// ----------------------------------------------------------------------------------
+
+inline ThreadPool::ThreadPool(int threads) {
+  const int total = threads <= 0 ? hardware_threads() : threads;
+#ifndef T2H_NO_THREADS
+  for (int i = 1; i < total; ++i) workers_.emplace_back([this] { worker_loop(); });
+#else
+  (void)total;
+#endif
+}
+
+inline ThreadPool::~ThreadPool() {
+  {
+    std::lock_guard<std::mutex> lock(sleep_mutex_);
+    stop_ = true;
+  }
+  wake_.notify_all();
+  for (std::thread& w : workers_) w.join();
+}
+
+inline void ThreadPool::work_on_job() {
+  for (int64_t i; (i = next_.fetch_add(1, std::memory_order_relaxed)) < count_;) {
+#if defined(__cpp_exceptions)
+    try {
+      call_(context_, i);
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_mutex_);
+      if (!error_) error_ = std::current_exception();
+    }
+#else  // built without exceptions (the WebAssembly module): nothing can throw
+    call_(context_, i);
+#endif
+  }
+}
+
+inline void ThreadPool::run(int64_t count, Call call, void* context) {
+  bool idle = false;
+  if (workers_.empty() || !busy_.compare_exchange_strong(idle, true, std::memory_order_acquire)) {
+    for (int64_t i = 0; i < count; ++i) call(context, i);  // busy (another caller, or nested)
+    return;
+  }
+  call_ = call;
+  context_ = context;
+  count_ = count;
+  error_ = nullptr;
+  next_.store(0, std::memory_order_relaxed);
+  finished_.store(0, std::memory_order_relaxed);
+  {
+    std::lock_guard<std::mutex> lock(sleep_mutex_);  // a worker about to sleep sees the new epoch
+    epoch_.fetch_add(1, std::memory_order_release);
+  }
+  wake_.notify_all();
+  work_on_job();
+  const int workers = static_cast<int>(workers_.size());
+  while (finished_.load(std::memory_order_acquire) < workers) std::this_thread::yield();
+  std::exception_ptr error = error_;
+  busy_.store(false, std::memory_order_release);
+#if defined(__cpp_exceptions)
+  if (error) std::rethrow_exception(error);
+#endif
+}
+
+inline void ThreadPool::worker_loop() {
+  uint64_t seen = 0;
+  for (;;) {
+    // Spin ~50 µs for the next job before sleeping: the stages' jobs come in quick bursts.
+    const auto spin_until = std::chrono::steady_clock::now() + std::chrono::microseconds(50);
+    while (epoch_.load(std::memory_order_acquire) == seen && std::chrono::steady_clock::now() < spin_until)
+      std::this_thread::yield();
+    if (epoch_.load(std::memory_order_acquire) == seen) {
+      std::unique_lock<std::mutex> lock(sleep_mutex_);
+      wake_.wait(lock, [&] { return stop_ || epoch_.load(std::memory_order_acquire) != seen; });
+      if (stop_) return;
+    }
+    seen = epoch_.load(std::memory_order_acquire);
+    work_on_job();
+    finished_.fetch_add(1, std::memory_order_release);
+  }
+}
+
+}  // namespace t2h
