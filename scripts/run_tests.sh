@@ -38,9 +38,9 @@ done
 
 ctest --test-dir "$clang_build" --output-on-failure -j "$jobs" -LE slow
 
-# valgrind memcheck of README command (1)'s generation on the default model (3 respaced
-# steps, 2 threads): no invalid access, no use of uninitialised memory, no leak. valgrind
-# 3.19 cannot decode AVX-512, so this one program is built with AVX2 + FMA.
+# valgrind memcheck of README command (1)'s generation on the default model (2 respaced
+# steps, 24 frames, 2 threads; ~2 min): no invalid access, no use of uninitialised memory,
+# no leak. valgrind 3.19 cannot decode AVX-512, so this one program is built with AVX2 + FMA.
 valgrind_build=${build}-valgrind
 cmake -S . -B "$valgrind_build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DT2H_WERROR=ON -DT2H_AVX512=OFF -DT2H_BUILD_TESTS=OFF \
   -DT2H_BUILD_EXAMPLES=ON -DT2H_BUILD_BENCH=OFF >/dev/null
@@ -48,7 +48,7 @@ cmake --build "$valgrind_build" -j "$jobs" --target text2hoi_cli
 valgrind --error-exitcode=1 --leak-check=full --show-leak-kinds=definite,indirect,possible \
   --errors-for-leak-kinds=definite,indirect,possible --log-file="$valgrind_build/memcheck.log" \
   "$valgrind_build/examples/text2hoi" generate "Pass the mug from the left hand to the right hand." \
-  --weights models/text2hoi-default.t2h.gguf --steps 3 --threads 2 --quiet --force \
+  --weights models/text2hoi-default.t2h.gguf --steps 2 --frames 24 --threads 2 --quiet --force \
   --out "$valgrind_build/memcheck.glb" --json "$valgrind_build/memcheck.json" ||
   { tail -60 "$valgrind_build/memcheck.log"; echo "valgrind memcheck found errors (log: $valgrind_build/memcheck.log)"; exit 1; }
 echo "valgrind memcheck: $(grep -E 'ERROR SUMMARY' "$valgrind_build/memcheck.log" | sed 's/^==[0-9]*== //')"

@@ -96,6 +96,7 @@ def main(argv=None):
         options = ["--steps", str(args.steps)] if args.steps else []
         options += ["--sampler", args.sampler] if args.sampler else []
         options += ["--guidance", str(args.guidance)] if args.guidance is not None else []
+        options += ["--threads", "1"] if args.processes > 1 else []  # the processes share the CPUs
         seconds = generate.run_all(args.cli, args.weights, list(runs.values()), args.processes, options)
         timing["generation"] = time.time() - t
         timing["per run"] = float(np.mean(seconds)) if seconds else 0.0
