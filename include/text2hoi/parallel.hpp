@@ -14,8 +14,10 @@
 //
 // A pool serves one parallel_for at a time. A second thread that calls it while it is
 // busy, or a task that calls it again from inside, runs its pieces itself, in order —
-// the same result, no deadlock. Workers spin for a short while after a job (the stages
-// issue many small ones back to back) and then sleep on a condition variable.
+// the same result, no deadlock. The calling thread takes pieces too and never waits for
+// a worker that has not started (on a machine busy with other work it simply does more
+// of them). Workers spin for a short while after a job (the stages issue many small ones
+// back to back) and then sleep on a condition variable.
 //
 // T2H_NO_THREADS (defined by the build, or implied by WebAssembly without pthreads):
 // ThreadPool starts no worker and every parallel_for runs on the calling thread.
@@ -70,18 +72,20 @@ class ThreadPool {
  private:
   using Call = void (*)(void*, int64_t);
   void run(int64_t count, Call call, void* context);
-  void work_on_job();
+  void work_on(uint32_t epoch);  // takes and runs pieces of job `epoch` while there are any
   void worker_loop();
 
   std::vector<std::thread> workers_;
   std::atomic<bool> busy_{false};
-  // The job: published by bumping epoch_ (release), read after seeing it (acquire).
-  Call call_ = nullptr;
-  void* context_ = nullptr;
-  int64_t count_ = 0;
-  std::atomic<int64_t> next_{0};
-  std::atomic<int> finished_{0};
-  std::atomic<uint64_t> epoch_{0};
+  // The job. claim_ holds (epoch << 32 | next piece): a caller publishes a job by storing
+  // a new epoch with piece 0 (release) after the fields; a thread takes piece i with a
+  // compare-exchange that also checks the epoch, so a worker that slept through a job
+  // can never take a piece of the next one, and reads the fields only after taking one.
+  std::atomic<Call> call_{nullptr};
+  std::atomic<void*> context_{nullptr};
+  std::atomic<int64_t> count_{0};
+  std::atomic<uint64_t> claim_{0};
+  std::atomic<int64_t> done_{0};  // pieces finished in the current job
   std::exception_ptr error_;
   std::mutex error_mutex_;
   // Sleeping workers wait here; stop_ ends them.
@@ -143,41 +147,51 @@ inline ThreadPool::~ThreadPool() {
   for (std::thread& w : workers_) w.join();
 }
 
-inline void ThreadPool::work_on_job() {
-  for (int64_t i; (i = next_.fetch_add(1, std::memory_order_relaxed)) < count_;) {
+inline void ThreadPool::work_on(uint32_t epoch) {
+  uint64_t claim = claim_.load(std::memory_order_acquire);
+  for (;;) {
+    if (uint32_t(claim >> 32) != epoch || int64_t(claim & 0xffffffffu) >= count_.load(std::memory_order_relaxed)) return;
+    if (!claim_.compare_exchange_weak(claim, claim + 1, std::memory_order_acq_rel, std::memory_order_acquire)) continue;
+    // Piece i of job `epoch` is ours; the job cannot end before we finish it.
+    const int64_t i = int64_t(claim & 0xffffffffu);
+    const Call call = call_.load(std::memory_order_relaxed);
+    void* context = context_.load(std::memory_order_relaxed);
 #if defined(__cpp_exceptions)
     try {
-      call_(context_, i);
+      call(context, i);
     } catch (...) {
       std::lock_guard<std::mutex> lock(error_mutex_);
       if (!error_) error_ = std::current_exception();
     }
 #else  // built without exceptions (the WebAssembly module): nothing can throw
-    call_(context_, i);
+    call(context, i);
 #endif
+    done_.fetch_add(1, std::memory_order_acq_rel);
+    claim = claim_.load(std::memory_order_acquire);
   }
 }
 
 inline void ThreadPool::run(int64_t count, Call call, void* context) {
   bool idle = false;
-  if (workers_.empty() || !busy_.compare_exchange_strong(idle, true, std::memory_order_acquire)) {
+  if (workers_.empty() || count >= (int64_t(1) << 32) || !busy_.compare_exchange_strong(idle, true, std::memory_order_acquire)) {
     for (int64_t i = 0; i < count; ++i) call(context, i);  // busy (another caller, or nested)
     return;
   }
-  call_ = call;
-  context_ = context;
-  count_ = count;
+  call_.store(call, std::memory_order_relaxed);
+  context_.store(context, std::memory_order_relaxed);
+  count_.store(count, std::memory_order_relaxed);
+  done_.store(0, std::memory_order_relaxed);
   error_ = nullptr;
-  next_.store(0, std::memory_order_relaxed);
-  finished_.store(0, std::memory_order_relaxed);
+  const uint32_t epoch = uint32_t(claim_.load(std::memory_order_relaxed) >> 32) + 1;
   {
     std::lock_guard<std::mutex> lock(sleep_mutex_);  // a worker about to sleep sees the new epoch
-    epoch_.fetch_add(1, std::memory_order_release);
+    claim_.store(uint64_t(epoch) << 32, std::memory_order_release);
   }
   wake_.notify_all();
-  work_on_job();
-  const int workers = static_cast<int>(workers_.size());
-  while (finished_.load(std::memory_order_acquire) < workers) std::this_thread::yield();
+  // The caller works too, and waits only for pieces in progress: a worker the OS has not
+  // scheduled yet does not hold the job up (on a busy machine the caller does it all).
+  work_on(epoch);
+  while (done_.load(std::memory_order_acquire) < count) std::this_thread::yield();
   std::exception_ptr error = error_;
   busy_.store(false, std::memory_order_release);
 #if defined(__cpp_exceptions)
@@ -186,20 +200,19 @@ inline void ThreadPool::run(int64_t count, Call call, void* context) {
 }
 
 inline void ThreadPool::worker_loop() {
-  uint64_t seen = 0;
+  uint32_t seen = 0;
+  auto epoch = [&] { return uint32_t(claim_.load(std::memory_order_acquire) >> 32); };
   for (;;) {
     // Spin ~50 µs for the next job before sleeping: the stages' jobs come in quick bursts.
     const auto spin_until = std::chrono::steady_clock::now() + std::chrono::microseconds(50);
-    while (epoch_.load(std::memory_order_acquire) == seen && std::chrono::steady_clock::now() < spin_until)
-      std::this_thread::yield();
-    if (epoch_.load(std::memory_order_acquire) == seen) {
+    while (epoch() == seen && std::chrono::steady_clock::now() < spin_until) std::this_thread::yield();
+    if (epoch() == seen) {
       std::unique_lock<std::mutex> lock(sleep_mutex_);
-      wake_.wait(lock, [&] { return stop_ || epoch_.load(std::memory_order_acquire) != seen; });
+      wake_.wait(lock, [&] { return stop_ || epoch() != seen; });
       if (stop_) return;
     }
-    seen = epoch_.load(std::memory_order_acquire);
-    work_on_job();
-    finished_.fetch_add(1, std::memory_order_release);
+    seen = epoch();
+    work_on(seen);
   }
 }
 
