@@ -10,7 +10,15 @@ export class Text2HOIError extends Error {
 }
 
 export interface InitOptions {
-  /** The .wasm bytes, when dist/text2hoi.wasm cannot be fetched or read where it lies. */
+  /** Threads of a generation, the calling one included: 0 (default) = min(CPUs, 8) on the
+   *  threaded module (dist/text2hoi-threads.*) where SharedArrayBuffer is usable (Node; a
+   *  cross-origin isolated page), else 1; 1 = the single-threaded module (dist/text2hoi.*);
+   *  2 … 64 = that many where usable, else 1. Any count gives the same result bits. The
+   *  threaded module is made once: the first call that makes it sizes its Worker pool
+   *  (threads − 1), later models get at most that many. */
+  threads?: number;
+  /** The .wasm bytes of the module chosen (dist/text2hoi.wasm, or dist/text2hoi-threads.wasm
+   *  for the threaded one), when it cannot be fetched or read where it lies. */
   wasmBinary?: ArrayBuffer | Uint8Array;
 }
 
@@ -36,12 +44,17 @@ export interface GenerateOptions {
   sampler?: 'ddpm' | 'ddim';
   /** DDIM's noise, 0 … 1 (default 0). */
   ddimEta?: number;
+  /** Classifier-free guidance scale, 0 … 20: 1 (default) = none (the release); above 1 follows
+   *  the text and object more closely, at twice the work per step. */
+  guidance?: number;
   /** Overrides the hand type predicted from the text. */
   hand?: HandType;
   /** 0 (default) = predicted from the text; else 1 … info.maxFrames. */
   frames?: number;
   /** Run the hand refiner (default true). */
   refine?: boolean;
+  /** Threads of this generation: 0 (default) = model.info.threads; else 1 … model.info.threads. */
+  threads?: number;
   /** After every diffusion step; return false to cancel (a Text2HOIError with code 'cancelled'). */
   onProgress?: (done: number, total: number) => boolean | void;
 }
@@ -99,6 +112,12 @@ export interface ModelInfo {
   articulated: boolean;
   /** The catalogue's object names. */
   objects: string[];
+  /** The module that runs the model: 'text2hoi-threads' (pthreads) or 'text2hoi'. */
+  module: 'text2hoi' | 'text2hoi-threads';
+  /** Threads a generation uses by default (the calling one included). */
+  threads: number;
+  /** When threads is 1: why (e.g. the page is not cross-origin isolated). */
+  singleThreadReason?: string;
 }
 
 export class Model {
@@ -110,7 +129,11 @@ export class Model {
   dispose(): void;
 }
 
+/** Instantiates (once) the module `options.threads` picks here; loadModel() calls it. */
 export function init(options?: InitOptions): Promise<unknown>;
+/** Why the threaded module cannot run here (no SharedArrayBuffer, a page that is not
+ *  cross-origin isolated, ...), or null when it can. */
+export function threadsUnavailable(): string | null;
 /** Loads a weight file from its bytes (copied once into the WebAssembly heap). */
 export function loadModel(bytes: Uint8Array | ArrayBuffer, options?: InitOptions): Promise<Model>;
 /** OBJ, PLY or GLB bytes → a mesh. */

@@ -2,11 +2,16 @@
 // the object moving) in WebAssembly, in browsers (main thread or Web Worker) and Node ≥ 18.
 // README.md documents the API; index.d.ts types it. This file checks the JavaScript-side
 // types, turns the library's failures into Text2HOIError and owns the native handles.
-import createText2HOI from './dist/text2hoi.mjs';
+// Two builds of the same code (wasm/build.sh): dist/text2hoi.mjs, single-threaded, and
+// dist/text2hoi-threads.mjs, pthreads over a shared heap, which needs SharedArrayBuffer
+// (Node; in a browser only a cross-origin isolated page, i.e. served with COOP/COEP).
+// Each is imported (and instantiated) only when first used.
 
 const HANDS = ['left', 'right', 'both'];
 const SAMPLERS = ['ddpm', 'ddim'];
 const MESH_FORMATS = ['obj', 'ply', 'glb'];
+const DEFAULT_MAX_THREADS = 8; // threads: 0 uses min(CPUs, this)
+const MAX_THREADS = 64;
 
 // The smallest module with a v128 instruction (as wasm-feature-detect's SIMD check).
 const SIMD_PROBE = new Uint8Array([0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11]);
@@ -20,29 +25,93 @@ export class Text2HOIError extends Error {
   }
 }
 
-let modulePromise = null;
-let broken = null; // set when the module aborted: its memory can no longer be trusted
+const isNode = typeof process === 'object' && !!process.versions && typeof process.versions.node === 'string';
+const modules = { single: null, threads: null }; // promises of the instantiated modules
+let lastModule = null; // the promise parseMesh() uses: the last module asked for
 
-/**
- * Instantiates the WebAssembly module once (later calls return the same promise).
- * options.wasmBinary: the .wasm bytes, when the default location cannot be read.
- */
-export function init(options = {}) {
-  if (!modulePromise) modulePromise = instantiate(options);
-  return modulePromise;
+/** Why the threaded module cannot run here, or null when it can. */
+export function threadsUnavailable() {
+  if (typeof SharedArrayBuffer !== 'function' || typeof Atomics !== 'object' || (!isNode && typeof Worker !== 'function'))
+    return 'this JavaScript engine has no SharedArrayBuffer, Atomics or Worker';
+  if (!isNode && globalThis.crossOriginIsolated !== true)
+    return 'the page is not cross-origin isolated (serve it with Cross-Origin-Opener-Policy: same-origin and Cross-Origin-Embedder-Policy: require-corp)';
+  try {
+    new WebAssembly.Memory({ initial: 1, maximum: 1, shared: true }); // eslint-disable-line no-new
+  } catch {
+    return 'this engine has no shared WebAssembly memory';
+  }
+  return null;
 }
 
-async function instantiate(options) {
+async function cpuCount() {
+  if (globalThis.navigator && navigator.hardwareConcurrency > 0) return navigator.hardwareConcurrency;
+  if (isNode) {
+    const os = await import('node:os');
+    return os.availableParallelism ? os.availableParallelism() : os.cpus().length;
+  }
+  return 1;
+}
+
+// Which module `threads` (0 = as many as the CPUs, up to 8; 1 = the single-threaded
+// module) asks for here: {threads, reason} — reason says why it is 1 thread.
+async function choose(threads) {
+  if (threads === 1) return { threads: 1, reason: 'threads: 1 was asked for' };
+  const why = threadsUnavailable();
+  if (why) return { threads: 1, reason: why };
+  const count = threads || Math.min(await cpuCount(), DEFAULT_MAX_THREADS);
+  return count > 1 ? { threads: count, reason: null } : { threads: 1, reason: 'this machine has one CPU' };
+}
+
+/**
+ * Instantiates a WebAssembly module once (later calls return the same promise):
+ * the threaded one when options.threads is not 1 and SharedArrayBuffer is usable, else
+ * the single-threaded one. The threaded module's worker pool is sized by the first call
+ * that makes it (options.threads − 1 Workers; threads: 0 → min(CPUs, 8) − 1).
+ * options.wasmBinary: the .wasm bytes of the module chosen (dist/text2hoi.wasm or
+ * dist/text2hoi-threads.wasm), when the default location cannot be read.
+ */
+export function init(options = {}) {
+  return select(options).then((chosen) => chosen.module);
+}
+
+// {module, threads, reason}: the module for options.threads, the threads a model on it
+// uses (never more than its pool can run) and why that is 1, where it is.
+function select(options) {
+  const threads = options.threads ?? 0;
+  if (!Number.isInteger(threads) || threads < 0 || threads > MAX_THREADS)
+    return Promise.reject(new TypeError(`text2hoi: options.threads must be 0 (one per CPU, up to ${DEFAULT_MAX_THREADS}) or 1 … ${MAX_THREADS}, got ${String(threads)}`));
+  const chosen = choose(threads).then(async ({ threads: count, reason }) => {
+    const kind = count > 1 ? 'threads' : 'single';
+    if (!modules[kind]) modules[kind] = instantiate(kind, count, options);
+    const module = await modules[kind];
+    return { module, threads: Math.min(count, module.t2hThreads), reason };
+  });
+  lastModule = chosen.then((c) => c.module);
+  lastModule.catch(() => {}); // the caller of init()/loadModel() sees the failure
+  return chosen;
+}
+
+async function instantiate(kind, threads, options) {
   if (typeof WebAssembly !== 'object' || !WebAssembly.validate(SIMD_PROBE))
     throw new Text2HOIError('unsupported', 'this JavaScript engine has no WebAssembly SIMD (text2hoi needs it: Chrome 91+, Firefox 89+, Safari 16.4+, Node 16.4+)');
-  const settings = {};
+  const name = kind === 'threads' ? 'text2hoi-threads' : 'text2hoi';
+  const { default: factory } = kind === 'threads' ? await import('./dist/text2hoi-threads.mjs') : await import('./dist/text2hoi.mjs');
+  // The threaded module starts its Workers before it resolves: generate() creates its
+  // threads synchronously, which only Workers already running can take.
+  const settings = kind === 'threads' ? { pthreadPoolSize: threads - 1 } : {};
   if (options.wasmBinary) settings.wasmBinary = options.wasmBinary;
-  else if (typeof process === 'object' && process.versions && process.versions.node) {
+  else if (isNode) {
     // The glue's own loader would fetch() a file path under Node: read the bytes instead.
     const { readFile } = await import('node:fs/promises');
-    settings.wasmBinary = await readFile(new URL('./dist/text2hoi.wasm', import.meta.url));
+    settings.wasmBinary = await readFile(new URL(`./dist/${name}.wasm`, import.meta.url));
   }
-  return createText2HOI(settings);
+  const module = await factory(settings);
+  module.t2hName = name;
+  module.t2hThreads = threads;
+  module.t2hBroken = null; // set when the module aborted: its memory can no longer be trusted
+  // Idle Workers must not keep a Node process alive (the pool is reused, never grown).
+  if (isNode && module.PThread) for (const worker of module.PThread.unusedWorkers) worker.unref();
+  return module;
 }
 
 function fail(result) {
@@ -53,14 +122,14 @@ function fail(result) {
 // Runs `body` on the module; an abort (the library itself never aborts on bad input, so
 // in practice: the heap could not grow) becomes a Text2HOIError and retires the module.
 function guarded(module, body) {
-  if (broken) throw broken;
+  if (module.t2hBroken) throw module.t2hBroken;
   try {
     return body();
   } catch (e) {
     if (!(e instanceof WebAssembly.RuntimeError)) throw e;
     const mb = Math.round(module.HEAPU8.length / 2 ** 20);
-    broken = new Text2HOIError('out of memory', `the WebAssembly module ran out of memory (heap ${mb} MB, at most 2048 MB) and stopped: reload to start again (${e.message})`);
-    throw broken;
+    module.t2hBroken = new Text2HOIError('out of memory', `the WebAssembly module ran out of memory (heap ${mb} MB, at most 2048 MB) and stopped: reload to start again (${e.message})`);
+    throw module.t2hBroken;
   }
 }
 
@@ -81,7 +150,7 @@ function describe(value) {
 }
 
 // The native options of the binding (wasm/src/bindings.cpp) from the user's.
-function nativeOptions(o, progress) {
+function nativeOptions(o, progress, maxThreads) {
   check(o !== null && typeof o === 'object', `generate() takes an options object, got ${describe(o)}`);
   check(typeof o.text === 'string', `options.text must be a string, got ${describe(o.text)}`);
   const object = o.object === undefined ? {} : typeof o.object === 'string' ? { name: o.object } : o.object;
@@ -98,9 +167,12 @@ function nativeOptions(o, progress) {
   check((Number.isSafeInteger(seed) && seed >= 0) || (typeof seed === 'bigint' && seed >= 0n && seed < 2n ** 64n),
     `options.seed must be an integer 0 … 2^53 − 1 (or a BigInt below 2^64), got ${String(seed)}`);
   for (const key of ['steps', 'frames']) check(o[key] === undefined || Number.isInteger(o[key]), `options.${key} must be an integer, got ${String(o[key])}`);
-  check(o.ddimEta === undefined || typeof o.ddimEta === 'number', `options.ddimEta must be a number, got ${describe(o.ddimEta)}`);
+  for (const key of ['ddimEta', 'guidance']) check(o[key] === undefined || typeof o[key] === 'number', `options.${key} must be a number, got ${describe(o[key])}`);
   check(o.refine === undefined || typeof o.refine === 'boolean', `options.refine must be a boolean, got ${describe(o.refine)}`);
   check(o.onProgress === undefined || typeof o.onProgress === 'function', `options.onProgress must be a function, got ${describe(o.onProgress)}`);
+  const threads = o.threads || maxThreads;
+  check(Number.isInteger(threads) && threads >= 1 && threads <= maxThreads,
+    `options.threads must be 0 (all of the model's ${maxThreads}) or 1 … ${maxThreads} (model.info.threads; loadModel's threads option sets it), got ${String(o.threads)}`);
   const sampler = o.sampler ?? 'ddpm';
   if (!SAMPLERS.includes(sampler)) throw new Text2HOIError('invalid argument', `options.sampler must be 'ddpm' or 'ddim', got '${sampler}'`);
   const hand = o.hand ?? '';
@@ -117,7 +189,9 @@ function nativeOptions(o, progress) {
     steps: o.steps ?? 0,
     sampler,
     ddimEta: o.ddimEta ?? 0,
+    guidance: o.guidance ?? 1,
     refine: o.refine ?? true,
+    threads,
     progress,
   };
 }
@@ -169,9 +243,11 @@ export class Generation extends Handle {
 }
 
 export class Model extends Handle {
-  constructor(module, native) {
+  constructor(module, native, threads = 1, reason = null) {
     super(module, native);
-    this.info = native.info();
+    // Which module runs it and the threads generate() uses by default (1: singleThreadReason says why).
+    this.info = { ...native.info(), module: module.t2hName, threads };
+    if (threads === 1 && reason) this.info.singleThreadReason = reason;
   }
 
   /** The catalogue object's mesh: {vertices, triangles, top?}. */
@@ -200,7 +276,7 @@ export class Model extends Handle {
         return false;
       }
     };
-    const o = nativeOptions(options, progress);
+    const o = nativeOptions(options, progress, this.info.threads);
     const generation = new this._module.Generation();
     try {
       guarded(this._module, () => fail(native.generate(o, generation)));
@@ -212,10 +288,16 @@ export class Model extends Handle {
   }
 }
 
-/** Loads a weight file (.t2h.gguf) from its bytes, copied once into the WebAssembly heap. */
+/**
+ * Loads a weight file (.t2h.gguf) from its bytes, copied once into the WebAssembly heap.
+ * options.threads: 0 (default) = the threaded module with min(CPUs, 8) threads where
+ * SharedArrayBuffer is usable, else the single-threaded one; 1 = the single-threaded
+ * module; N = N threads (the threaded module where usable). model.info.threads says
+ * what it got. The result is the same bits with any of them.
+ */
 export async function loadModel(bytes, options = {}) {
   const data = toBytes(bytes, 'the weight file');
-  const module = await init(options);
+  const { module, threads, reason } = await select(options);
   const native = new module.Model();
   try {
     guarded(module, () => fail(native.load(data)));
@@ -223,13 +305,13 @@ export async function loadModel(bytes, options = {}) {
     native.delete();
     throw e;
   }
-  return new Model(module, native);
+  return new Model(module, native, threads, reason);
 }
 
 /** Reads an OBJ, PLY or GLB file's bytes into {vertices, triangles} (metres expected). */
 export async function parseMesh(bytes, format) {
   const data = toBytes(bytes, 'the mesh file');
   if (!MESH_FORMATS.includes(format)) throw new Text2HOIError('invalid argument', `mesh format must be 'obj', 'ply' or 'glb', got '${format}'`);
-  const module = await init();
+  const module = await (lastModule || init());
   return guarded(module, () => fail(module.parseMesh(data, format)));
 }

@@ -12,7 +12,7 @@ const ui = {
   prompt: $('prompt'), examples: $('examples'), object: $('object'), meshFile: $('mesh-file'), meshInfo: $('mesh-info'),
   upAxis: $('up-axis'), seed: $('seed'), steps: $('steps'), hand: $('hand'), sampler: $('sampler'), generate: $('generate'),
   cancel: $('cancel'), progress: $('progress'), status: $('status'), downloadGlb: $('download-glb'), downloadJson: $('download-json'),
-  summary: $('summary'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
+  summary: $('summary'), threads: $('threads'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
 };
 
 // --- status and errors --------------------------------------------------------------
@@ -192,6 +192,9 @@ const replies = {
     ui.steps.max = String(info.diffusionSteps);
     ui.progress.value = 0;
     ready = true;
+    const why = !self.crossOriginIsolated ? 'page not cross-origin isolated' : info.singleThreadReason;
+    ui.threads.textContent = info.threads > 1 ? `${info.threads} threads (WebAssembly pthreads)` : `1 thread${why ? ` (${why})` : ''}`;
+    ui.threads.dataset.threads = String(info.threads);
     status(`Model “${info.name}” ready: ${info.objects.length} catalogue objects, up to ${info.maxFrames} frames.`);
     busy(false);
   },

@@ -1,10 +1,12 @@
 // The page's static server, on loopback only:
-//   node web/serve.mjs [--port 8080] [--model FILE.t2h.gguf]
+//   node web/serve.mjs [--port 8080] [--model FILE.t2h.gguf] [--no-isolation]
 // serves web/ at /, three.js (web/node_modules/three, installed by scripts/setup.sh) at
 // /three/, the npm package (wasm/: index.js and dist/, built by wasm/build.sh) at
 // /text2hoi/ and the weight file at /model.t2h.gguf (default: the embedded default model,
 // models/text2hoi-default.t2h.gguf). It sends COOP/COEP headers, so the page is
-// cross-origin isolated and can cancel a generation through a SharedArrayBuffer.
+// cross-origin isolated: it runs the threaded module (pthreads over a SharedArrayBuffer)
+// and cancels a generation through a shared flag. --no-isolation leaves the headers out,
+// as a plain static server would: the page then runs the single-threaded module.
 import { createReadStream, statSync } from 'node:fs';
 import { createServer } from 'node:http';
 import { dirname, extname, join, normalize, resolve, sep } from 'node:path';
@@ -19,6 +21,9 @@ function option(name, fallback) {
 }
 const port = Number(option('--port', '8080'));
 const model = resolve(option('--model', join(root, 'models', 'text2hoi-default.t2h.gguf')));
+const isolation = !process.argv.includes('--no-isolation');
+// Cross-origin isolation: SharedArrayBuffer (and so WebAssembly threads) for the page.
+const isolationHeaders = isolation ? { 'Cross-Origin-Opener-Policy': 'same-origin', 'Cross-Origin-Embedder-Policy': 'require-corp' } : {};
 
 const mounts = [
   ['/three/', join(web, 'node_modules', 'three')],
@@ -64,13 +69,13 @@ const server = createServer((request, response) => {
     // The page's model cache compares this to the copy it holds.
     ETag: `"${stat.size}-${Math.floor(stat.mtimeMs)}"`,
     'Cache-Control': 'no-cache',
-    'Cross-Origin-Opener-Policy': 'same-origin',
-    'Cross-Origin-Embedder-Policy': 'require-corp',
+    ...isolationHeaders,
   });
   if (request.method === 'HEAD') response.end();
   else createReadStream(file).pipe(response);
 });
 
 server.listen(port, '127.0.0.1', () => {
-  console.log(`text2hoi page: serving http://127.0.0.1:${server.address().port}/ (model ${model})`);
+  console.log(`text2hoi page: serving http://127.0.0.1:${server.address().port}/ (model ${model}; ` +
+    `${isolation ? 'cross-origin isolated: threads' : 'not cross-origin isolated (--no-isolation): 1 thread'})`);
 });

@@ -1,5 +1,8 @@
 // The page's Web Worker: downloads the weight file once (Cache API), runs the WebAssembly
-// generation off the main thread and answers app.js's messages:
+// generation off the main thread and answers app.js's messages. In a cross-origin
+// isolated page (serve.mjs) it runs the package's threaded module, one thread per CPU (up
+// to 8); elsewhere (any plain static server) the single-threaded one; info.threads and
+// info.singleThreadReason say which.
 //   in:  {type: 'load', url, cancelFlag?}  {type: 'mesh', bytes, format}
 //        {type: 'generate', options}  {type: 'json'}
 //   out: {type: 'download', loaded, total}  {type: 'ready', info}  {type: 'mesh', mesh}
@@ -41,7 +44,7 @@ async function weights(url) {
 const handlers = {
   async load({ url, cancelFlag: flag }) {
     cancelFlag = flag || null;
-    model = await loadModel(await weights(url));
+    model = await loadModel(await weights(url), { threads: self.crossOriginIsolated ? 0 : 1 });
     postMessage({ type: 'ready', info: model.info });
   },
 

@@ -185,7 +185,8 @@ class WasmModel {
 
   // `o` is index.js's checked options: text, objectName, vertices/triangles/top (typed
   // arrays or null), seed (decimal string), frames, hand ("" = from the text), steps,
-  // sampler, ddimEta, refine, progress (a function returning true to go on).
+  // sampler, ddimEta, guidance, refine, threads (1 … the module's workers + 1; index.js
+  // caps it), progress (a function returning true to go on).
   val generate(const val& o, WasmGeneration& out) const {
     out = WasmGeneration();
     out.model_ = this;
@@ -213,7 +214,10 @@ class WasmModel {
     options.steps = static_cast<int64_t>(o["steps"].as<double>());
     options.sampler = o["sampler"].as<std::string>() == "ddim" ? t2h::SamplerMethod::ddim : t2h::SamplerMethod::ddpm;
     options.ddim_eta = o["ddimEta"].as<float>();
+    options.guidance = o["guidance"].as<float>();
     options.refine = o["refine"].as<bool>();
+    // The single-threaded build starts no thread whatever this says (T2H_NO_THREADS).
+    options.threads = o["threads"].as<int>();
     const val progress = o["progress"];
     options.progress = [progress](int64_t done, int64_t total) {
       return progress(static_cast<double>(done), static_cast<double>(total)).as<bool>();

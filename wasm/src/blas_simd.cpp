@@ -56,7 +56,9 @@ int sgemm_(const char* transa, const char* transb, const int* m_, const int* n_,
       for (int i = 0; i < m; ++i) c[i + j * ldc] = beta == 0.f ? 0.f : beta * c[i + j * ldc];
   if (m <= 0 || n <= 0 || k <= 0 || alpha == 0.f) return 0;
   const int row_tiles = (m + MR - 1) / MR, column_tiles = (n + NR - 1) / NR;
-  static std::vector<float> apack, bpack;  // single-threaded build: reused across calls
+  // Reused across calls; one pair per thread: the threaded build's pool runs GEMMs on
+  // several threads at once (a plain global in the single-threaded build).
+  thread_local std::vector<float> apack, bpack;
   apack.resize(size_t(row_tiles) * MR * KC);
   bpack.resize(size_t(column_tiles) * NR * KC);
   for (int pc = 0; pc < k; pc += KC) {

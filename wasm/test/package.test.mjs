@@ -1,11 +1,13 @@
 // The npm package as a user gets it: `npm pack` of wasm/, installed (offline) into a
 // temporary project, imported by name, then a real generation compared with the native
 // build's (the CLI's --json of the same prompt, seed and steps), progress, cancellation,
-// export, and the exceptions bad input gives. Run by ctest (wasm/test/tests.cmake), which
+// export, and the exceptions bad input gives; the threaded module (pthreads) against the
+// single-threaded one, bit for bit. Run by ctest (wasm/test/tests.cmake), which
 // sets T2H_MODEL, T2H_NATIVE_JSON, T2H_PROMPT, T2H_OBJECT, T2H_SEED, T2H_STEPS, T2H_WORK.
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
 import { mkdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { availableParallelism } from 'node:os';
 import { dirname, join } from 'node:path';
 import { before, test } from 'node:test';
 import { fileURLToPath, pathToFileURL } from 'node:url';
@@ -28,6 +30,9 @@ before(async () => {
   mkdirSync(project, { recursive: true });
   const npm = (args, cwd) => execFileSync('npm', [...args, '--no-audit', '--no-fund', '--loglevel=error'], { cwd, encoding: 'utf8' });
   const packed = JSON.parse(npm(['pack', '--json', '--pack-destination', work], join(dirname(fileURLToPath(import.meta.url)), '..')));
+  const files = packed[0].files.map((f) => f.path);
+  for (const name of ['text2hoi.mjs', 'text2hoi.wasm', 'text2hoi-threads.mjs', 'text2hoi-threads.wasm', 'text2hoi-threads.worker.js', 'package.json'])
+    assert.ok(files.includes(`dist/${name}`), `the package holds dist/${name}: ${files}`);
   writeFileSync(join(project, 'package.json'), JSON.stringify({ name: 'consumer', private: true, type: 'module' }));
   npm(['install', '--offline', join(work, packed[0].filename)], project);
   writeFileSync(join(project, 'entry.mjs'), "export * from 'text2hoi';\n"); // resolved by name, as a user's import
@@ -66,6 +71,52 @@ test('a generation in WebAssembly equals the native build\'s (same seed)', (t) =
   t.diagnostic(`${request.steps} steps, ${g.frames} frames: wasm ${stages(g.timings)}, call ${wall.toFixed(0)} ms; native ${stages(native.timings_ms)}`);
   for (const [what, d] of Object.entries(diffs)) assert.ok(d <= TOLERANCE, `${what}: ${d} > ${TOLERANCE}`);
   g.dispose();
+});
+
+// Every typed array of a generation (the fields index.d.ts lists), by name.
+function arrays(g) {
+  const out = { 'object.params': g.object.params, 'object.points': g.object.points, 'contact.probability': g.contact.probability,
+    'contact.contact': g.contact.contact, textFeature: g.textFeature };
+  for (const side of ['left', 'right']) {
+    if (!g[side]) continue;
+    for (const key of ['params', 'coarse', 'vertices', 'joints']) out[`${side}.${key}`] = g[side][key];
+  }
+  return out;
+}
+
+test('the threaded module gives the single-threaded module\'s bits, on 2 threads and on 1', async (t) => {
+  const single = await t2h.loadModel(weights, { threads: 1 });
+  const threaded = await t2h.loadModel(weights, { threads: 2 });
+  assert.equal(single.info.module, 'text2hoi');
+  assert.equal(single.info.threads, 1);
+  assert.match(single.info.singleThreadReason, /threads: 1/);
+  assert.equal(threaded.info.module, 'text2hoi-threads');
+  assert.equal(threaded.info.threads, 2);
+  if (availableParallelism() > 1) assert.equal(model.info.module, 'text2hoi-threads', 'Node has SharedArrayBuffer: the default is the threaded module');
+  assert.equal(t2h.threadsUnavailable(), null);
+  for (const options of [{ ...request, steps: 4 }, { ...request, steps: 3, hand: 'both', frames: 20, sampler: 'ddim' }]) {
+    const runs = {};
+    for (const [name, m, threads] of [['single', single, 0], ['2 threads', threaded, 2], ['threaded module, 1 thread', threaded, 1]]) {
+      const started = performance.now();
+      const g = m.generate({ ...options, threads });
+      runs[name] = { g, ms: performance.now() - started };
+    }
+    const reference = arrays(runs.single.g);
+    for (const [name, { g }] of Object.entries(runs)) {
+      assert.equal(g.frames, runs.single.g.frames);
+      const got = arrays(g);
+      assert.deepEqual(Object.keys(got), Object.keys(reference));
+      for (const [key, a] of Object.entries(reference))
+        assert.ok(Buffer.from(got[key].buffer).equals(Buffer.from(a.buffer)), `${name}: ${key} differs from the single-threaded module's`);
+    }
+    t.diagnostic(`${options.steps} steps, ${runs.single.g.frames} frames, ${runs.single.g.handType}: ` +
+      Object.entries(runs).map(([name, { ms }]) => `${name} ${ms.toFixed(0)} ms`).join(', ') + ' — identical bits');
+    for (const { g } of Object.values(runs)) g.dispose();
+  }
+  assert.throws(() => threaded.generate({ ...request, steps: 2, threads: 3 }), /options.threads must be 0 \(all of the model's 2\) or 1 … 2/);
+  await assert.rejects(t2h.loadModel(weights, { threads: -1 }), /options.threads must be 0/);
+  single.dispose();
+  threaded.dispose();
 });
 
 test('progress reports every step, and returning false cancels', () => {

@@ -1,8 +1,10 @@
 // The page in Debian's Chromium, headless, driven by playwright-core: serve.mjs on
 // loopback with the test model, a generation of a few steps through the UI, then the
 // checks a person would make — progress reached 100 %, hands and object are there and
-// move, no console errors — and a screenshot (T2H_WORK/page.png) to look at. Run by ctest
-// (wasm/test/tests.cmake), which sets T2H_MODEL and T2H_WORK.
+// move, the threaded module runs (the page is cross-origin isolated), no console errors —
+// and a screenshot (T2H_WORK/page.png) to look at; then the page served without the
+// COOP/COEP headers (serve.mjs --no-isolation) falls back to one thread and still
+// generates. Run by ctest (wasm/test/tests.cmake), which sets T2H_MODEL and T2H_WORK.
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
 import { mkdirSync } from 'node:fs';
@@ -16,21 +18,42 @@ const work = process.env.T2H_WORK;
 const model = process.env.T2H_MODEL;
 const STEPS = 12;
 
-let server;
+const servers = [];
 let browser;
 let url;
+let plainUrl; // the same page without COOP/COEP
 
-before(async () => {
-  assert.ok(work && model, 'T2H_WORK and T2H_MODEL are not set (run this test through ctest)');
-  mkdirSync(work, { recursive: true });
-  server = spawn(process.execPath, [join(web, 'serve.mjs'), '--port', '0', '--model', model], { stdio: ['ignore', 'pipe', 'inherit'] });
-  url = await new Promise((resolve, reject) => {
+// serve.mjs on a free port: its URL once it listens.
+function serve(...flags) {
+  const server = spawn(process.execPath, [join(web, 'serve.mjs'), '--port', '0', '--model', model, ...flags], { stdio: ['ignore', 'pipe', 'inherit'] });
+  servers.push(server);
+  return new Promise((resolve, reject) => {
     server.stdout.on('data', (chunk) => {
       const m = /serving (http:\/\/127\.0\.0\.1:\d+\/)/.exec(String(chunk));
       if (m) resolve(m[1]);
     });
     server.on('exit', (code) => reject(new Error(`serve.mjs exited with ${code}`)));
   });
+}
+
+// A new page that has loaded the model; `problems` collects its console errors.
+async function open(address, problems) {
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  page.on('console', (m) => m.type() === 'error' && problems.push(`console: ${m.text()}`));
+  page.on('pageerror', (e) => problems.push(`page: ${e.message}`));
+  const started = Date.now();
+  await page.goto(address);
+  await page.waitForFunction(() => /ready/.test(document.getElementById('status').textContent) ||
+    document.getElementById('status').classList.contains('error'), null, { timeout: 120_000 });
+  assert.match(await page.textContent('#status'), /Model .* ready/);
+  page.loadSeconds = (Date.now() - started) / 1000;
+  return page;
+}
+
+before(async () => {
+  assert.ok(work && model, 'T2H_WORK and T2H_MODEL are not set (run this test through ctest)');
+  mkdirSync(work, { recursive: true });
+  [url, plainUrl] = await Promise.all([serve(), serve('--no-isolation')]);
   browser = await chromium.launch({
     executablePath: '/usr/bin/chromium',
     // root in a container: no sandbox; WebGL on the CPU (SwiftShader), as on a machine without a GPU
@@ -40,19 +63,17 @@ before(async () => {
 
 after(async () => {
   await browser?.close();
-  server?.kill();
+  for (const server of servers) server.kill();
 });
 
 test('the page generates and plays an interaction', async (t) => {
-  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
   const problems = [];
-  page.on('console', (m) => m.type() === 'error' && problems.push(`console: ${m.text()}`));
-  page.on('pageerror', (e) => problems.push(`page: ${e.message}`));
-  await page.goto(url);
-  await page.waitForFunction(() => /ready/.test(document.getElementById('status').textContent) ||
-    document.getElementById('status').classList.contains('error'), null, { timeout: 120_000 });
-  assert.match(await page.textContent('#status'), /Model .* ready/);
+  const page = await open(url, problems);
   assert.ok(await page.evaluate(() => self.crossOriginIsolated), 'serve.mjs makes the page cross-origin isolated');
+  const cpus = await page.evaluate(() => navigator.hardwareConcurrency);
+  const mode = await page.textContent('#threads');
+  t.diagnostic(`cross-origin isolated page: ${mode}; model ready after ${page.loadSeconds.toFixed(1)} s`);
+  if (cpus > 1) assert.equal(mode, `${Math.min(cpus, 8)} threads (WebAssembly pthreads)`, 'the threaded module runs');
   assert.ok((await page.$$eval('#object option', (o) => o.map((x) => x.value))).includes('mug'), 'the catalogue is in the picker');
 
   await page.selectOption('#object', 'mug');
@@ -96,5 +117,21 @@ test('the page generates and plays an interaction', async (t) => {
   await page.waitForFunction(() => /Done|error/i.test(document.getElementById('status').textContent), null, { timeout: 300_000 });
   assert.equal(await page.textContent('#status'), 'Done: playing.');
   assert.match(await page.textContent('#summary'), /your mesh/);
+  assert.deepEqual(problems, [], 'no console errors');
+});
+
+test('without COOP/COEP the page falls back to one thread and still generates', async (t) => {
+  const problems = [];
+  const page = await open(plainUrl, problems);
+  assert.equal(await page.evaluate(() => self.crossOriginIsolated), false);
+  assert.equal(await page.textContent('#threads'), '1 thread (page not cross-origin isolated)');
+  t.diagnostic(`page without COOP/COEP: model ready after ${page.loadSeconds.toFixed(1)} s`);
+  await page.selectOption('#object', 'mug');
+  await page.fill('#steps', '2');
+  const started = Date.now();
+  await page.click('#generate');
+  await page.waitForFunction(() => /Done|error/i.test(document.getElementById('status').textContent), null, { timeout: 300_000 });
+  assert.equal(await page.textContent('#status'), 'Done: playing.');
+  t.diagnostic(`generation in the page without isolation (2 steps): ${((Date.now() - started) / 1000).toFixed(1)} s; ${await page.textContent('#summary')}`);
   assert.deepEqual(problems, [], 'no console errors');
 });
