@@ -76,19 +76,35 @@ inline void linear(const float* x, int64_t n, const TensorView& weight, const fl
     MatrixMap(y, n, out).rowwise() += Eigen::Map<const Eigen::RowVectorXf>(bias, out);
 }
 
+namespace detail {
+// Σ f(x[i]) over 16 lanes in a fixed order, so that the sum is the same bits wherever
+// x lies in memory (Eigen's reductions start where the data is aligned) and still
+// vectorises.
+template <class F>
+float lane_sum(const float* x, int64_t n, F&& f) {
+  float lanes[16] = {};
+  int64_t i = 0;
+  for (; i + 16 <= n; i += 16)
+    for (int l = 0; l < 16; ++l) lanes[l] += f(x[i + l]);
+  for (int64_t l = 0; l < 16 && i + l < n; ++l) lanes[l] += f(x[i + l]);
+  float sum = 0.f;
+  for (float v : lanes) sum += v;
+  return sum;
+}
+}  // namespace detail
+
 // torch.nn.functional.layer_norm over the last dimension d (biased variance), rows in
 // blocks of 32 on the thread pool. y may alias x.
 inline void layer_norm(const float* x, float* y, int64_t n, int64_t d, const float* gamma, const float* beta, float eps) {
-  using Row = Eigen::Map<const Eigen::ArrayXf>;
-  const Row g(gamma, d), b(beta, d);
   constexpr int64_t rows_per_block = 32;
   detail::parallel_for((n + rows_per_block - 1) / rows_per_block, [&](int64_t block) {
     for (int64_t r = block * rows_per_block; r < std::min(n, (block + 1) * rows_per_block); ++r) {
-      const Row xr(x + r * d, d);
-      const float mean = xr.sum() / static_cast<float>(d);
-      const float var = (xr - mean).square().sum() / static_cast<float>(d);
+      const float* xr = x + r * d;
+      float* yr = y + r * d;
+      const float mean = detail::lane_sum(xr, d, [](float v) { return v; }) / static_cast<float>(d);
+      const float var = detail::lane_sum(xr, d, [mean](float v) { return (v - mean) * (v - mean); }) / static_cast<float>(d);
       const float inv = 1.f / std::sqrt(var + eps);
-      detail::ArrayMap(y + r * d, d) = (xr - mean) * inv * g + b;
+      for (int64_t j = 0; j < d; ++j) yr[j] = (xr[j] - mean) * inv * gamma[j] + beta[j];
     }
   });
 }
@@ -107,24 +123,18 @@ inline void batch_norm_eval(const float* x, float* y, int64_t n, int64_t c, cons
 }
 
 namespace detail {
-// erf for float, the rational approximation of Eigen's generic_fast_erf_float (absolute
-// error below 5e-7 against the exact function; PyTorch's vectorised CPU erf is an
-// approximation of the same order). Branch-free, so Eigen vectorises it.
+// erfc for float (Numerical Recipes' erfcc: t = 1/(1 + |z|/2), erfc = t·exp(−z² + P(t)),
+// relative error below 1.2e-7 everywhere, so GELU's 1 + erf(z) = erfc(−z) stays accurate
+// in its negative tail too). Branch-free, so Eigen vectorises it.
 template <class Array>
-auto erf_approx(const Array& a) {
-  const auto x = a.cwiseMin(4.f).cwiseMax(-4.f);  // |x| > 4: erf is ±1 in float
-  const auto x2 = (x * x).eval();
-  auto p = (x2 * -2.72614225801306e-10f + 2.77068142495902e-08f).eval();
-  p = x2 * p + -2.10102402082508e-06f;
-  p = x2 * p + -5.69250639462346e-05f;
-  p = x2 * p + -7.34990630326855e-04f;
-  p = x2 * p + -2.95459980854025e-03f;
-  p = x2 * p + -1.60960333262415e-02f;
-  auto q = (x2 * -1.45660718464996e-05f + -2.13374055278905e-04f).eval();
-  q = x2 * q + -1.68282697438203e-03f;
-  q = x2 * q + -7.37332916720468e-03f;
-  q = x2 * q + -1.42647390514189e-02f;
-  return (x * p / q).eval();
+auto erfc_approx(const Array& z) {
+  const auto a = z.abs().eval();
+  const auto t = (1.f / (1.f + 0.5f * a)).eval();
+  auto p = (t * 0.17087277f + -0.82215223f).eval();
+  for (float c : {1.48851587f, -1.13520398f, 0.27886807f, -0.18628806f, 0.09678418f, 0.37409196f, 1.00002368f, -1.26551223f})
+    p = t * p + c;
+  const auto tail = (t * (p - a * a).exp()).eval();
+  return (z >= 0.f).select(tail, 2.f - tail).eval();
 }
 
 // Applies f to x[0, n) in fixed-size chunks (the last one zero-padded), so the
@@ -143,12 +153,14 @@ void in_chunks(float* x, int64_t n, F&& f) {
 }
 }  // namespace detail
 
-// Softmax of x[0, count) in place (Eigen's vectorised exp); the max is subtracted first.
+// Softmax of x[0, count) in place (Eigen's vectorised exp on aligned chunks, a fixed-order
+// sum: the same bits wherever x lies); the max is subtracted first.
 inline void softmax(float* x, int64_t count) {
-  detail::ArrayMap v(x, count);
-  const float best = v.maxCoeff();
-  v = (v - best).exp();
-  v *= 1.f / v.sum();
+  float best = x[0];
+  for (int64_t i = 1; i < count; ++i) best = std::max(best, x[i]);
+  detail::in_chunks(x, count, [best](const auto& v) { return (v - best).exp().eval(); });
+  const float inv = 1.f / detail::lane_sum(x, count, [](float v) { return v; });
+  for (int64_t i = 0; i < count; ++i) x[i] *= inv;
 }
 
 // torch.softmax over the last dimension, in place.
@@ -159,9 +171,9 @@ inline void softmax_rows(float* x, int64_t n, int64_t d) {
 // Element-wise activations, in place over n values.
 inline float sigmoid(float v) { return 1.f / (1.f + std::exp(-v)); }
 
-// torch.nn.GELU() (approximate='none'): x · Φ(x) = x/2 · (1 + erf(x/√2)), erf as above.
+// torch.nn.GELU() (approximate='none'): x · Φ(x) = x/2 · erfc(−x/√2), erfc as above.
 inline void gelu(float* x, int64_t n) {
-  detail::in_chunks(x, n, [](const auto& v) { return (0.5f * v * (1.f + detail::erf_approx(v * 0.70710678118654752440f))).eval(); });
+  detail::in_chunks(x, n, [](const auto& v) { return (0.5f * v * detail::erfc_approx((v * -0.70710678118654752440f).eval())).eval(); });
 }
 // CLIP's QuickGELU: x · sigmoid(1.702 x).
 inline void quick_gelu(float* x, int64_t n) {

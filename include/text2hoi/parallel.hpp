@@ -78,12 +78,16 @@ class ThreadPool {
   std::vector<std::thread> workers_;
   std::atomic<bool> busy_{false};
   // The job. claim_ holds (epoch << 32 | next piece): a caller publishes a job by storing
-  // a new epoch with piece 0 (release) after the fields; a thread takes piece i with a
+  // a new epoch with piece 0 (release) after its fields; a thread takes piece i with a
   // compare-exchange that also checks the epoch, so a worker that slept through a job
-  // can never take a piece of the next one, and reads the fields only after taking one.
-  std::atomic<Call> call_{nullptr};
-  std::atomic<void*> context_{nullptr};
-  std::atomic<int64_t> count_{0};
+  // can never take a piece of the next one. The fields of consecutive jobs live in two
+  // slots (epoch & 1): while a caller fills the next job's slot, a late worker still
+  // checks its own job's count, never the new one.
+  struct Job {
+    std::atomic<Call> call{nullptr};
+    std::atomic<void*> context{nullptr};
+    std::atomic<int64_t> count{0};
+  } jobs_[2];
   std::atomic<uint64_t> claim_{0};
   std::atomic<int64_t> done_{0};  // pieces finished in the current job
   std::exception_ptr error_;
@@ -148,14 +152,15 @@ inline ThreadPool::~ThreadPool() {
 }
 
 inline void ThreadPool::work_on(uint32_t epoch) {
+  const Job& job = jobs_[epoch & 1];
   uint64_t claim = claim_.load(std::memory_order_acquire);
   for (;;) {
-    if (uint32_t(claim >> 32) != epoch || int64_t(claim & 0xffffffffu) >= count_.load(std::memory_order_relaxed)) return;
+    if (uint32_t(claim >> 32) != epoch || int64_t(claim & 0xffffffffu) >= job.count.load(std::memory_order_relaxed)) return;
     if (!claim_.compare_exchange_weak(claim, claim + 1, std::memory_order_acq_rel, std::memory_order_acquire)) continue;
     // Piece i of job `epoch` is ours; the job cannot end before we finish it.
     const int64_t i = int64_t(claim & 0xffffffffu);
-    const Call call = call_.load(std::memory_order_relaxed);
-    void* context = context_.load(std::memory_order_relaxed);
+    const Call call = job.call.load(std::memory_order_relaxed);
+    void* context = job.context.load(std::memory_order_relaxed);
 #if defined(__cpp_exceptions)
     try {
       call(context, i);
@@ -177,12 +182,13 @@ inline void ThreadPool::run(int64_t count, Call call, void* context) {
     for (int64_t i = 0; i < count; ++i) call(context, i);  // busy (another caller, or nested)
     return;
   }
-  call_.store(call, std::memory_order_relaxed);
-  context_.store(context, std::memory_order_relaxed);
-  count_.store(count, std::memory_order_relaxed);
+  const uint32_t epoch = uint32_t(claim_.load(std::memory_order_relaxed) >> 32) + 1;
+  Job& job = jobs_[epoch & 1];
+  job.call.store(call, std::memory_order_relaxed);
+  job.context.store(context, std::memory_order_relaxed);
+  job.count.store(count, std::memory_order_relaxed);
   done_.store(0, std::memory_order_relaxed);
   error_ = nullptr;
-  const uint32_t epoch = uint32_t(claim_.load(std::memory_order_relaxed) >> 32) + 1;
   {
     std::lock_guard<std::mutex> lock(sleep_mutex_);  // a worker about to sleep sees the new epoch
     claim_.store(uint64_t(epoch) << 32, std::memory_order_release);
