@@ -254,6 +254,63 @@ if(T2H_BUILD_EXAMPLES)
 endif()
 
 if(T2H_BUILD_EXAMPLES)
+  # Hostile command lines (issue #7): each refused with its message and exit code (2 = usage,
+  # 1 = the library's error), never a crash; no output file appears.
+  set(T2H_CLI_BAD ${T2H_FIXTURES}/cli_bad)
+  file(MAKE_DIRECTORY ${T2H_CLI_BAD})
+  file(WRITE ${T2H_CLI_BAD}/nan.ply "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+    "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n")
+  function(t2h_cli_refuses name code regex)
+    add_test(NAME cli_refuses_${name} COMMAND ${CMAKE_COMMAND}
+      "-DCOMMAND=$<TARGET_FILE:text2hoi_cli>;generate;Pick up the mug.;--out;${T2H_CLI_BAD}/never.glb;${ARGN}"
+      -DEXPECT_CODE=${code} "-DEXPECT_REGEX=${regex}" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+  endfunction()
+  t2h_cli_refuses(frames_zero 2 "--frames must be a positive whole number, got '0'" --frames 0)
+  t2h_cli_refuses(frames_word 2 "--frames must be a positive whole number, got 'abc'" --frames abc)
+  t2h_cli_refuses(frames_too_many 2 "--frames must be 1 … 150 for this model" --frames 151)
+  t2h_cli_refuses(steps_one 2 "--steps must be a whole number 2" --steps 1)
+  t2h_cli_refuses(steps_too_many 1 "5000 steps requested; the schedule allows 2 to 1000" --steps 5000)
+  t2h_cli_refuses(seed_negative 2 "--seed must be a whole number 0 … 2\\^64-1, got '-1'" --seed -1)
+  t2h_cli_refuses(seed_overflow 2 "--seed must be a whole number 0 … 2\\^64-1" --seed 18446744073709551616)
+  t2h_cli_refuses(threads 2 "--threads must be a whole number 0 … 256, got '999'" --threads 999)
+  t2h_cli_refuses(guidance 2 "--guidance must be a number 0 … 20, got '21'" --guidance 21)
+  t2h_cli_refuses(guidance_nan 2 "--guidance must be a number 0 … 20, got 'nan'" --guidance nan)
+  t2h_cli_refuses(eta 2 "--eta must be a number 0 … 1, got '2'" --eta 2)
+  t2h_cli_refuses(sampler 2 "--sampler must be ddpm or ddim, got 'foo'" --sampler foo)
+  t2h_cli_refuses(hand 2 "--hand must be left, right or both, got 'middle'" --hand middle)
+  t2h_cli_refuses(unknown_option 2 "unknown option '--bogus'" --bogus)
+  t2h_cli_refuses(missing_mesh 1 "cannot open '/nonexistent/mug.obj'" --object /nonexistent/mug.obj)
+  t2h_cli_refuses(missing_weights 1 "cannot open '/nonexistent/w.t2h.gguf'" --weights /nonexistent/w.t2h.gguf)
+  t2h_cli_refuses(nan_mesh 1 "nan.ply.*PLY vertex 1: has a NaN or infinite coordinate" --object ${T2H_CLI_BAD}/nan.ply)
+  add_test(NAME cli_refusals_wrote_nothing COMMAND ${CMAKE_COMMAND} -DPATH=${T2H_CLI_BAD}/never.glb
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_absent.cmake)
+  get_property(t2h_refusals DIRECTORY PROPERTY TESTS)
+  list(FILTER t2h_refusals INCLUDE REGEX "^cli_refuses_")
+  set_tests_properties(cli_refusals_wrote_nothing PROPERTIES DEPENDS "${t2h_refusals}")
+
+  # Text that is empty, blank, 100 k characters or emoji still gives a generation (2 steps).
+  string(REPEAT "a" 100000 t2h_long_text)
+  foreach(kind empty blank long emoji)
+    if(kind STREQUAL "empty")
+      set(text "")
+    elseif(kind STREQUAL "blank")
+      set(text " \t ")
+    elseif(kind STREQUAL "long")
+      set(text "${t2h_long_text}")
+    else()
+      set(text "🫖 ☕ pick up the mug 🙌")
+    endif()
+    add_test(NAME cli_text_${kind} COMMAND text2hoi_cli generate "${text}" --steps 2 --frames 8 --quiet --force
+      --out ${T2H_CLI_BAD}/text_${kind}.glb)
+    set_tests_properties(cli_text_${kind} PROPERTIES PASS_REGULAR_EXPRESSION "length: 8 frames.*wrote .*text_${kind}.glb")
+  endforeach()
+
+  # A failed run leaves the file it would have replaced as it was (--force or not).
+  add_test(NAME cli_failed_run_keeps_output COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:text2hoi_cli>
+    -DDIR=${T2H_CLI_BAD} -P ${CMAKE_CURRENT_SOURCE_DIR}/failed_run_keeps_output.cmake)
+endif()
+
+if(T2H_BUILD_EXAMPLES)
   add_test(NAME cli_inspect COMMAND text2hoi_cli inspect ${T2H_FIXTURES}/roundtrip_a.t2h.gguf)
   set_tests_properties(cli_inspect PROPERTIES FIXTURES_REQUIRED roundtrip_a
     PASS_REGULAR_EXPRESSION "t\\.f16 +F16 +\\[2, 3, 4\\]")

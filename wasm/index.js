@@ -10,6 +10,8 @@
 const HANDS = ['left', 'right', 'both'];
 const SAMPLERS = ['ddpm', 'ddim'];
 const MESH_FORMATS = ['obj', 'ply', 'glb'];
+const MAX_MESH_BYTES = 512 * 2 ** 20; // the library's max_mesh_bytes (include/text2hoi/mesh_io.hpp)
+const MAX_HEAP_BYTES = 2 ** 31; // both modules' MAXIMUM_MEMORY (wasm/build.sh)
 const DEFAULT_MAX_THREADS = 8; // threads: 0 uses min(CPUs, this)
 const MAX_THREADS = 64;
 
@@ -128,7 +130,7 @@ function guarded(module, body) {
   } catch (e) {
     if (!(e instanceof WebAssembly.RuntimeError)) throw e;
     const mb = Math.round(module.HEAPU8.length / 2 ** 20);
-    module.t2hBroken = new Text2HOIError('out of memory', `the WebAssembly module ran out of memory (heap ${mb} MB, at most 2048 MB) and stopped: reload to start again (${e.message})`);
+    module.t2hBroken = new Text2HOIError('out of memory', `the WebAssembly module ran out of memory (heap ${mb} MB, at most ${MAX_HEAP_BYTES / 2 ** 20} MB) and stopped: reload to start again (${e.message})`);
     throw module.t2hBroken;
   }
 }
@@ -137,11 +139,30 @@ function check(condition, what) {
   if (!condition) throw new TypeError(`text2hoi: ${what}`);
 }
 
-function toBytes(data, what) {
-  if (data instanceof Uint8Array) return data;
-  if (data instanceof ArrayBuffer) return new Uint8Array(data);
-  throw new TypeError(`text2hoi: ${what} must be a Uint8Array or an ArrayBuffer, got ${describe(data)}`);
+// A buffer transferred to another thread (postMessage) is detached: it reads as empty.
+function isDetached(buffer) {
+  if (typeof buffer.detached === 'boolean') return buffer.detached;
+  try {
+    new Uint8Array(buffer, 0, 0); // eslint-disable-line no-new
+    return false;
+  } catch {
+    return true;
+  }
 }
+
+function checkAttached(view, what) {
+  check(!isDetached(view instanceof ArrayBuffer ? view : view.buffer),
+    `${what} is a detached buffer (it was transferred, e.g. by postMessage): pass one that this thread still owns`);
+}
+
+function toBytes(data, what) {
+  if (!(data instanceof Uint8Array) && !(data instanceof ArrayBuffer))
+    throw new TypeError(`text2hoi: ${what} must be a Uint8Array or an ArrayBuffer, got ${describe(data)}`);
+  checkAttached(data, what);
+  return data instanceof Uint8Array ? data : new Uint8Array(data);
+}
+
+const LONE_SURROGATE = /[\uD800-\uDBFF](?![\uDC00-\uDFFF])|(?<![\uD800-\uDBFF])[\uDC00-\uDFFF]/;
 
 function describe(value) {
   if (value === null) return 'null';
@@ -153,6 +174,9 @@ function describe(value) {
 function nativeOptions(o, progress, maxThreads) {
   check(o !== null && typeof o === 'object', `generate() takes an options object, got ${describe(o)}`);
   check(typeof o.text === 'string', `options.text must be a string, got ${describe(o.text)}`);
+  // UTF-8 has no form for half a surrogate pair: say so instead of encoding something else.
+  const lone = o.text.search(LONE_SURROGATE);
+  if (lone >= 0) throw new Text2HOIError('invalid argument', `options.text is not well-formed Unicode: a lone surrogate at index ${lone}`);
   const object = o.object === undefined ? {} : typeof o.object === 'string' ? { name: o.object } : o.object;
   check(object !== null && typeof object === 'object', `options.object must be a catalogue name or {name?, vertices, triangles, top?}, got ${describe(o.object)}`);
   check(object.name === undefined || typeof object.name === 'string', `options.object.name must be a string, got ${describe(object.name)}`);
@@ -161,16 +185,17 @@ function nativeOptions(o, progress, maxThreads) {
     check(object.vertices instanceof Float32Array, `options.object.vertices must be a Float32Array [V * 3], got ${describe(object.vertices)}`);
     check(object.triangles instanceof Uint32Array, `options.object.triangles must be a Uint32Array [F * 3], got ${describe(object.triangles)}`);
     check(object.top === undefined || object.top instanceof Uint8Array, `options.object.top must be a Uint8Array [V], got ${describe(object.top)}`);
+    for (const key of ['vertices', 'triangles', 'top']) if (object[key]) checkAttached(object[key], `options.object.${key}`);
     check(object.vertices.length % 3 === 0 && object.triangles.length % 3 === 0, 'options.object.vertices and .triangles must hold whole triples');
   }
   const seed = o.seed ?? 0;
   check((Number.isSafeInteger(seed) && seed >= 0) || (typeof seed === 'bigint' && seed >= 0n && seed < 2n ** 64n),
     `options.seed must be an integer 0 … 2^53 − 1 (or a BigInt below 2^64), got ${String(seed)}`);
-  for (const key of ['steps', 'frames']) check(o[key] === undefined || Number.isInteger(o[key]), `options.${key} must be an integer, got ${String(o[key])}`);
+  for (const key of ['steps', 'frames']) check(o[key] === undefined || Number.isSafeInteger(o[key]), `options.${key} must be an integer, got ${String(o[key])}`);
   for (const key of ['ddimEta', 'guidance']) check(o[key] === undefined || typeof o[key] === 'number', `options.${key} must be a number, got ${describe(o[key])}`);
   check(o.refine === undefined || typeof o.refine === 'boolean', `options.refine must be a boolean, got ${describe(o.refine)}`);
   check(o.onProgress === undefined || typeof o.onProgress === 'function', `options.onProgress must be a function, got ${describe(o.onProgress)}`);
-  const threads = o.threads || maxThreads;
+  const threads = o.threads === undefined || o.threads === 0 ? maxThreads : o.threads;
   check(Number.isInteger(threads) && threads >= 1 && threads <= maxThreads,
     `options.threads must be 0 (all of the model's ${maxThreads}) or 1 … ${maxThreads} (model.info.threads; loadModel's threads option sets it), got ${String(o.threads)}`);
   const sampler = o.sampler ?? 'ddpm';
@@ -297,6 +322,7 @@ export class Model extends Handle {
  */
 export async function loadModel(bytes, options = {}) {
   const data = toBytes(bytes, 'the weight file');
+  if (data.length >= MAX_HEAP_BYTES) throw new Text2HOIError('out of memory', `the weight file is ${data.length} bytes, more than the WebAssembly heap can hold (${MAX_HEAP_BYTES / 2 ** 20} MB)`);
   const { module, threads, reason } = await select(options);
   const native = new module.Model();
   try {
@@ -312,6 +338,8 @@ export async function loadModel(bytes, options = {}) {
 export async function parseMesh(bytes, format) {
   const data = toBytes(bytes, 'the mesh file');
   if (!MESH_FORMATS.includes(format)) throw new Text2HOIError('invalid argument', `mesh format must be 'obj', 'ply' or 'glb', got '${format}'`);
+  // Checked before the bytes are copied into the heap, which they could exhaust.
+  if (data.length > MAX_MESH_BYTES) throw new Text2HOIError('invalid argument', `${format.toUpperCase()} is larger than the 512 MiB limit (${data.length} bytes)`);
   const module = await (lastModule || init());
   return guarded(module, () => fail(module.parseMesh(data, format)));
 }

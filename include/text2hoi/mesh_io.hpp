@@ -15,8 +15,10 @@
 // and PLY's extra properties are understood; normals and texture coordinates are
 // ignored (the stages use positions only). Units are the file's own: the pipeline
 // expects metres. Every index is checked; NaN/Inf coordinates, indices out of range,
-// empty meshes and files over `max_mesh_bytes` are errors naming the line or element.
-// Degenerate triangles are kept (they do not disturb sampling or contact).
+// empty meshes, files over `max_mesh_bytes` (512 MiB) and meshes over `max_mesh_vertices`
+// (16 Mi) are errors naming the line or element. Degenerate triangles are kept (sampling
+// skips triangles of zero area); non-manifold, open or self-intersecting meshes are accepted
+// (the stages sample the surface and never need a closed one).
 #pragma once
 
 #include <cctype>
@@ -573,6 +575,7 @@ inline uint32_t read_le32(const uint8_t* p) { return uint32_t(p[0]) | uint32_t(p
 
 inline Result<TriangleMesh> parse_glb(const uint8_t* data, size_t size) {
   auto error = [](const std::string& why) { return Status(StatusCode::format_error, "GLB: " + why); };
+  if (size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "GLB is larger than the 512 MiB limit");
   if (size < 20 || detail::read_le32(data) != 0x46546C67u) return error("not a binary glTF file (no 'glTF' header)");
   if (detail::read_le32(data + 4) != 2) return error("glTF version " + std::to_string(detail::read_le32(data + 4)) + ", only 2 is supported");
   const size_t length = detail::read_le32(data + 8);

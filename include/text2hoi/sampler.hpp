@@ -212,6 +212,8 @@ inline Status sample(const Denoiser& net, const Schedule& base, const DenoiserCo
     return Status(StatusCode::invalid_argument, "sampler: the schedule has " + std::to_string(base.steps()) +
                                                     " steps but the denoiser's timestep table only " + std::to_string(z.pe_rows) + " rows");
   if (options.steps < 0) return Status(StatusCode::invalid_argument, "sampler: steps = " + std::to_string(options.steps) + " is negative");
+  if (options.method != SamplerMethod::ddpm && options.method != SamplerMethod::ddim)
+    return Status(StatusCode::invalid_argument, "sampler: method " + std::to_string(int(options.method)) + " is neither ddpm nor ddim");
   if (!(options.ddim_eta >= 0.f && options.ddim_eta <= 1.f))
     return Status(StatusCode::invalid_argument, "sampler: DDIM eta = " + std::to_string(options.ddim_eta) + " must be in [0, 1]");
   Result<Schedule> respaced = base.respaced(options.steps == 0 ? base.steps() : options.steps);

@@ -1,11 +1,13 @@
 // Test helper: what a stage's load() says about a copy of a weight file with one tensor
-// left out and/or some metadata removed or replaced (the bad-input tests of the stages).
+// left out or rewritten and/or some metadata removed or replaced (the bad-input tests of
+// the stages).
 #pragma once
 
 #include <doctest/doctest.h>
 
 #include <text2hoi/weights.hpp>
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -15,6 +17,9 @@ struct FileEdit {
   std::string drop_tensor;                // "" keeps every tensor
   std::vector<std::string> drop_meta;     // keys to leave out
   std::vector<t2h::MetaEntry> set_meta;   // keys to add or replace
+  // A tensor whose bytes replace the named one's (same dtype and shape): changed(bytes).
+  std::string change_tensor = {};
+  std::function<void(std::vector<uint8_t>&)> changed = {};
 };
 
 inline std::vector<uint8_t> edited_bytes(const t2h::WeightFile& src, const FileEdit& edit) {
@@ -32,8 +37,12 @@ inline std::vector<uint8_t> edited_bytes(const t2h::WeightFile& src, const FileE
     if (!owned && !listed(edit.drop_meta, e.key) && !listed(replaced, e.key)) REQUIRE(out.set(e.key, e.value));
   }
   for (const t2h::MetaEntry& e : edit.set_meta) REQUIRE(out.set(e.key, e.value));
-  for (const t2h::TensorInfo& t : src.tensors())
-    if (t.name != edit.drop_tensor) REQUIRE(out.add_tensor_raw(t.name, t.dtype, t.shape, t.data, size_t(t.nbytes)));
+  for (const t2h::TensorInfo& t : src.tensors()) {
+    if (t.name == edit.drop_tensor) continue;
+    std::vector<uint8_t> data(t.data, t.data + t.nbytes);
+    if (t.name == edit.change_tensor) edit.changed(data);
+    REQUIRE(out.add_tensor_raw(t.name, t.dtype, t.shape, data.data(), data.size()));
+  }
   return out.to_bytes();
 }
 

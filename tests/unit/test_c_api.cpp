@@ -4,10 +4,15 @@
 #define T2H_C_API_IMPLEMENTATION
 #include <text2hoi/c_api.h>
 
+#include "edited_file.hpp"
+
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <cstring>
+#include <functional>
 #include <new>
+#include <thread>
 #include <string>
 #include <utility>
 #include <vector>
@@ -335,6 +340,113 @@ TEST_CASE("bad options, unknown objects and absent hands") {
   CHECK(t2h_generation_array(g, t2h_array(13), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
   CHECK(std::string(err.message) == "t2h_generation_array: there is no array 13");
   t2h_generation_free(g);
+}
+
+TEST_CASE("options out of range and bad text are refused with their message") {
+  Fixture& f = fixture();
+  t2h_error err;
+  t2h_generation* g = nullptr;
+  auto refuses = [&](const t2h_generate_options& o, const std::string& message) {
+    CHECK(t2h_generate(f.c, &o, &g, &err) == T2H_INVALID_ARGUMENT);
+    CHECK(g == nullptr);
+    CHECK_MESSAGE(std::string(err.message).find(message) != std::string::npos, err.message);
+  };
+  t2h_generate_options o = short_run("Pick up the mug.");
+  o.sampler = t2h_sampler(7);
+  refuses(o, "options->sampler must be T2H_SAMPLER_DDPM or _DDIM, got 7");
+  o = short_run("Pick up the mug.");
+  o.hand = t2h_hand_type(9);
+  refuses(o, "options->hand must be T2H_HAND_AUTO, _RIGHT, _LEFT or _BOTH, got 9");
+  o = short_run("Pick up the mug.");
+  o.steps = 1;
+  refuses(o, "1 steps requested; the schedule allows 2 to");
+  o.steps = 20;
+  o.sampler = T2H_SAMPLER_DDIM;
+  o.ddim_eta = 2;
+  refuses(o, "eta");
+  o = short_run("Pick up the mug.");
+  o.guidance = 25;
+  refuses(o, "guidance");
+  o = short_run("Pick up the mug.");
+  o.threads = 257;
+  refuses(o, "threads");
+  o = short_run("\xff\xfe");
+  refuses(o, "text is not valid UTF-8: byte 0xFF at offset 0");
+}
+
+TEST_CASE("empty, blank, 100 k-character and emoji text generate") {
+  Fixture& f = fixture();
+  const std::string long_text(100000, 'a');
+  for (const char* text : {"", " \t\n ", long_text.c_str(), "\xF0\x9F\xAB\x96 pick up the mug \xF0\x9F\x99\x8C"}) {
+    t2h_generation* g = generate(f.c, short_run(text));
+    t2h_generation_info info;
+    t2h_error err;
+    REQUIRE(t2h_generation_get_info(g, &info, &err) == T2H_OK);
+    CHECK(info.frames == 4);
+    t2h_generation_free(g);
+  }
+}
+
+TEST_CASE("one t2h_model used from two threads at once gives what it gives used in turn") {
+  Fixture& f = fixture();
+  auto joints = [&](uint64_t seed) {
+    t2h_generate_options o = short_run("Using both hands, hand over the mug.");
+    o.seed = seed;
+    o.hand = T2H_HAND_BOTH;
+    o.threads = 1;
+    t2h_generation* g = generate(f.c, o);
+    size_t n = 0;
+    t2h_error err;
+    std::vector<float> out;
+    if (t2h_generation_copy(g, T2H_ARRAY_RIGHT_JOINTS, nullptr, 0, &n, &err) == T2H_OK) {
+      out.resize(n);
+      t2h_generation_copy(g, T2H_ARRAY_RIGHT_JOINTS, out.data(), n, &n, &err);
+    }
+    t2h_generation_free(g);
+    return out;
+  };
+  const std::vector<float> first = joints(1), second = joints(2);
+  REQUIRE(!first.empty());
+  std::vector<float> a, b;
+  std::thread other([&] { b = joints(2); });
+  a = joints(1);
+  other.join();
+  CHECK(a == first);
+  CHECK(b == second);
+}
+
+TEST_CASE("a file whose stages disagree on a size is refused, naming it") {
+  const auto edited = [](const char* key, uint32_t value) {
+    return t2h_test::edited_bytes(fixture().cpp.file(), {"", {}, {t2h::MetaEntry{key, t2h::MetaValue::u32(value)}}});
+  };
+  const std::vector<uint8_t> frames = edited("text2hoi.seq_cvae.max_frames", 100);
+  auto m = t2h::Model::from_bytes(frames.data(), frames.size());
+  REQUIRE_FALSE(m);
+  CHECK(m.status().code() == t2h::StatusCode::format_error);
+  CHECK(m.status().message() == "the stages disagree: the maximum number of frames of seq_cvae, texthom and refiner");
+}
+
+TEST_CASE("a catalogue mesh with an index out of range or a NaN vertex is refused at load") {
+  const t2h::WeightFile& file = fixture().cpp.file();
+  auto load = [&](const char* tensor, std::function<void(std::vector<uint8_t>&)> change) {
+    const std::vector<uint8_t> bytes = t2h_test::edited_bytes(file, {"", {}, {}, tensor, std::move(change)});
+    return t2h::Model::from_bytes(bytes.data(), bytes.size()).status().message();
+  };
+  const t2h::TensorInfo* triangles = file.find_tensor("objects.mug.triangles");
+  const t2h::TensorInfo* vertices = file.find_tensor("objects.mug.vertices");
+  REQUIRE(triangles);
+  REQUIRE(vertices);
+  REQUIRE(triangles->dtype == t2h::DType::i32);
+  CHECK(load("objects.mug.triangles", [](std::vector<uint8_t>& b) {
+          const int32_t far = 1 << 30;
+          std::memcpy(b.data(), &far, 4);
+        }) == "object 'mug': a triangle index is out of range");
+  const bool f16 = vertices->dtype == t2h::DType::f16;
+  CHECK(load("objects.mug.vertices", [f16](std::vector<uint8_t>& b) {
+          const float nan = NAN;
+          const uint16_t half_nan = 0x7E00;
+          std::memcpy(b.data() + (f16 ? 2 : 4), f16 ? static_cast<const void*>(&half_nan) : &nan, f16 ? 2 : 4);
+        }) == "object 'mug': mesh vertex 0 has a NaN or infinite coordinate");
 }
 
 TEST_CASE("a buffer too small is reported and left untouched") {

@@ -5,6 +5,7 @@
 #include <text2hoi/mesh_io.hpp>
 
 #include <cstring>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -215,4 +216,59 @@ TEST_CASE("GLB: damage is reported") {
   std::string json(reinterpret_cast<const char*>(good.data()) + 20, json_size);
   json.replace(json.find(R"({"byteLength":39})"), 17, R"({"byteLength":39,"uri":"x.bin"})");
   CHECK(says(parse(glb(json, std::string(39, '\0'))).status(), "outside the GLB's BIN chunk"));
+}
+
+TEST_CASE("PLY: NaN and infinite coordinates, bad indices, empty and huge element counts") {
+  const std::string head = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                           "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  for (const char* c : {"nan", "inf", "-inf", "1e39"})
+    CHECK(ply(head + "0 0 0\n1 " + c + " 0\n0 1 0\n3 0 1 2\n").status().message() ==
+          "PLY vertex 1: has a NaN or infinite coordinate");
+  CHECK(says(ply(head + "0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n").status(), "PLY face 0: vertex index -1"));
+  CHECK(says(ply(head + "0 0 0\n1 0 0\n").status(), "PLY vertex 2: truncated or malformed"));
+  CHECK(says(ply("ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+                 "end_header\n").status(), "no vertices"));
+  CHECK(says(ply("ply\nformat binary_little_endian 1.0\nelement vertex 16777217\nproperty float x\nproperty float y\n"
+                 "property float z\nend_header\n").status(), "PLY: too many vertices"));
+
+  // Binary: vertex 1's y, then face indices, patched in the body (13 bytes a vertex, then
+  // the list length byte and four int32 indices).
+  const std::string square = binary_square(false);
+  const size_t body = square.find("end_header\n") + 11;
+  for (float c : {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity()}) {
+    std::string s = square;
+    std::memcpy(&s[body + 13 + 4], &c, 4);
+    CHECK(ply(s).status().message() == "PLY vertex 1: has a NaN or infinite coordinate");
+  }
+  for (int32_t index : {-1, 4, 1 << 30}) {
+    std::string s = square;
+    std::memcpy(&s[body + 4 * 13 + 1 + 4], &index, 4);
+    CHECK(says(ply(s).status(), "PLY face 0: vertex index " + std::to_string(index)));
+  }
+}
+
+TEST_CASE("GLB: a NaN position in the BIN chunk") {
+  std::vector<uint8_t> bad = triangle_glb(R"("nodes":[{"mesh":0}])");
+  const size_t json_size = size_t(bad[12]) | size_t(bad[13]) << 8;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(&bad[20 + json_size + 8 + 4], &nan, 4);  // vertex 0's y
+  CHECK(says(parse(bad).status(), "a NaN or infinite position"));
+}
+
+TEST_CASE("files over the 512 MiB limit are refused before any byte is read") {
+  // Each parser checks the size first, so these calls read none of the 8 bytes they are given.
+  const char eight[8] = {'v', ' ', '0', ' ', '0', ' ', '0', '\n'};
+  const auto* bytes = reinterpret_cast<const uint8_t*>(eight);
+  const size_t over = t2h::max_mesh_bytes + 1;
+  CHECK(t2h::parse_obj(eight, over).status().message() == "OBJ is larger than the 512 MiB limit");
+  CHECK(t2h::parse_ply(bytes, over).status().message() == "PLY is larger than the 512 MiB limit");
+  CHECK(t2h::parse_glb(bytes, over).status().message() == "GLB is larger than the 512 MiB limit");
+}
+
+TEST_CASE("degenerate triangles and non-manifold meshes are accepted") {
+  // Three triangles on one edge (non-manifold), a repeated index and a point-like triangle.
+  auto m = obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 2 5\nf 1 1 2\nf 3 3 3\n");
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->triangle_count() == 5);
+  CHECK(t2h::validate_mesh(*m));
 }

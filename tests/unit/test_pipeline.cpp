@@ -224,7 +224,7 @@ TEST_CASE("overrides, cancellation and bad options") {
   CHECK(f.model.generate(options).status().message().find("object mesh: mesh vertex 2 has a NaN") == 0);
   options.object.mesh = &f.mesh;
   options.text = std::string("\xff\xfe", 2);
-  CHECK_FALSE(f.model.generate(options));
+  CHECK(f.model.generate(options).status().message() == "text: text is not valid UTF-8: byte 0xFF at offset 0");
 }
 
 TEST_CASE("a file missing a stage names it") {

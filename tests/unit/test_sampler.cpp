@@ -231,6 +231,9 @@ TEST_CASE("sampler: cancel, bad arguments") {
     CHECK(s.code() == t2h::StatusCode::invalid_argument);
     CHECK(s.message().find("eta") != std::string::npos);
   }
+  t2h::SamplerOptions unknown;
+  unknown.method = t2h::SamplerMethod(5);  // a C++ caller's cast, not a silent DDIM
+  CHECK(t2h::sample(net, schedule, cond, unknown, motion.data()).message() == "sampler: method 5 is neither ddpm nor ddim");
   CHECK(std::all_of(motion.begin(), motion.end(), [](float v) { return v == 7.f; }));  // still unchanged
 }
 

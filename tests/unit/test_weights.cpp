@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -280,6 +282,42 @@ TEST_CASE("the writer refuses bad input and never leaves a half-written file") {
   CHECK(contains(WeightFile::open(path + ".missing").status(), "cannot open"));
   CHECK(contains(WeightFile::open(T2H_FIXTURE_DIR).status(), "not a regular file"));
   CHECK(contains(WeightFile::open(std::string(T2H_SOURCE_DIR) + "/CMakeLists.txt").status(), "CMakeLists.txt': not a GGUF weight file"));
+}
+
+TEST_CASE("a format version of 0, an empty file, a buffer at an odd address") {
+  CHECK(contains(load_status(RawGguf(0, 6).required(0).finish()), "is not valid"));
+  const std::string empty = std::string(T2H_FIXTURE_DIR) + "/empty.t2h.gguf";
+  { std::ofstream(empty, std::ios::binary | std::ios::trunc); }
+  CHECK(contains(WeightFile::open(empty).status(), "is empty"));
+  // A caller's buffer need not be aligned: tensors read through it give the same values.
+  const std::vector<uint8_t> bytes = sample_file();
+  std::vector<uint8_t> shifted(bytes.size() + 1);
+  std::copy(bytes.begin(), bytes.end(), shifted.begin() + 1);
+  auto aligned = WeightFile::from_bytes(bytes.data(), bytes.size());
+  auto odd = WeightFile::from_bytes(shifted.data() + 1, bytes.size());
+  REQUIRE_MESSAGE(odd, odd.status().message());
+  REQUIRE(aligned);
+  for (const char* name : {"texthom.a", "texthom.b", "clip.h"}) {
+    auto x = aligned->tensor(name), y = odd->tensor(name);
+    REQUIRE_MESSAGE(y, y.status().message());
+    CHECK(std::vector<float>(x->data, x->data + x->numel()) == std::vector<float>(y->data, y->data + y->numel()));
+  }
+}
+
+TEST_CASE("a write that fails leaves what was at the path, and no temporary file") {
+  // The target is a directory: the rename fails after the temporary file was written.
+  const std::string dir = std::string(T2H_FIXTURE_DIR) + "/write_fails";
+  const std::string target = dir + "/model.t2h.gguf";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(target + "/inside");
+  WeightWriter w("test", "w");
+  const float v[4] = {1, 2, 3, 4};
+  REQUIRE(w.add_tensor_f32("t.ok", {4}, v));
+  CHECK_FALSE(w.write(target, /*overwrite=*/true));
+  CHECK(std::filesystem::is_directory(target + "/inside"));
+  size_t entries = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) entries += e.path().filename() != "model.t2h.gguf";
+  CHECK_MESSAGE(entries == 0, "a temporary file was left in " << dir);
 }
 
 TEST_SUITE("roundtrip") {

@@ -136,7 +136,8 @@ class WasmModel {
  public:
   // Copies the weight file once into the heap; the Model reads that copy in place.
   val load(const val& bytes) {
-    const size_t n = bytes["length"].as<size_t>();
+    const size_t n = bytes["length"].as<size_t>();  // below 2^31: index.js checks
+    if (n == 0) return failure("invalid argument", "the weight file is empty (0 bytes)");
     bytes_.reset(static_cast<uint8_t*>(std::aligned_alloc(64, (n + 63) / 64 * 64)));
     if (!bytes_) return failure("out of memory", "no room for a weight file of " + std::to_string(n) + " bytes");
     val(emscripten::typed_memory_view(n, bytes_.get())).call<void>("set", bytes);

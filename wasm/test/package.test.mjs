@@ -166,3 +166,56 @@ test('bad input throws with the library\'s message', async () => {
     fails('invalid argument', /triangle 0 uses vertex 7 of 3/));
   await assert.rejects(parseMesh(new TextEncoder().encode('v 0 0 0\nf 1 2 3\n'), 'obj'), fails('format error', /OBJ line 2: face index 2 is out of range/));
 });
+
+test('hostile input: detached buffers, lone surrogates, numbers out of range, wrong types', async () => {
+  const { Text2HOIError, loadModel, parseMesh } = t2h;
+  const fails = (code, pattern) => (e) => e instanceof Text2HOIError && e.code === code && pattern.test(e.message);
+  // A view made before its buffer was transferred, as postMessage(..., [buffer]) does.
+  const detached = (View = Uint8Array) => {
+    const view = new View(16);
+    structuredClone(view.buffer, { transfer: [view.buffer] });
+    return view;
+  };
+  const gone = /is a detached buffer \(it was transferred/;
+  await assert.rejects(loadModel(detached().buffer), (e) => e instanceof TypeError && /the weight file is a detached buffer/.test(e.message));
+  await assert.rejects(loadModel(detached()), gone);
+  await assert.rejects(parseMesh(detached(), 'obj'), gone);
+  const cube = model.objectMesh('mug');
+  const withMesh = (changes) => ({ ...request, object: { vertices: cube.vertices, triangles: cube.triangles, ...changes } });
+  assert.throws(() => model.generate(withMesh({ vertices: detached(Float32Array) })), /options.object.vertices is a detached buffer/);
+  assert.throws(() => model.generate(withMesh({ triangles: detached(Uint32Array) })), /options.object.triangles is a detached buffer/);
+  assert.throws(() => model.generate(withMesh({ top: detached() })), /options.object.top is a detached buffer/);
+  await assert.rejects(loadModel(new Uint8Array(0)), fails('invalid argument', /empty/));
+
+  assert.throws(() => model.generate({ ...request, text: 'pick up \uD83D the mug' }), fails('invalid argument', /not well-formed Unicode: a lone surrogate at index 8/));
+  assert.throws(() => model.generate({ ...request, text: '\uDC00' }), fails('invalid argument', /lone surrogate at index 0/));
+  for (const frames of [1e300, -1e300, 2 ** 53, NaN, Infinity, 1.5, '40'])
+    assert.throws(() => model.generate({ ...request, frames }), /options.frames must be an integer/, `frames ${frames}`);
+  assert.throws(() => model.generate({ ...request, frames: -1 }), fails('invalid argument', /frames must be/));
+  for (const threads of [NaN, false, -1, 1.5, 'all', model.info.threads + 1])
+    assert.throws(() => model.generate({ ...request, threads }), /options.threads must be 0/, `threads ${String(threads)}`);
+  assert.throws(() => model.generate({ ...request, guidance: NaN }), fails('invalid argument', /guidance/));
+  assert.throws(() => model.generate({ ...request, guidance: 21 }), fails('invalid argument', /guidance/));
+  assert.throws(() => model.generate({ ...request, guidance: '2' }), /options.guidance must be a number, got string/);
+  assert.throws(() => model.generate({ ...request, sampler: 'ddim', ddimEta: 2 }), fails('invalid argument', /eta/));
+  assert.throws(() => model.generate({ ...request, hand: 'middle' }), fails('invalid argument', /'left', 'right' or 'both', got 'middle'/));
+  assert.throws(() => model.generate({ ...request, seed: 2n ** 64n }), /options.seed must be an integer/);
+  assert.throws(() => model.generate(), /generate\(\) takes an options object, got undefined/);
+  assert.throws(() => model.generate(null), /generate\(\) takes an options object, got null/);
+  assert.throws(() => model.generate({ ...request, object: 5 }), /options.object must be a catalogue name/);
+  assert.throws(() => model.generate(withMesh({ triangles: [0, 1, 2] })), /options.object.triangles must be a Uint32Array/);
+  assert.throws(() => model.generate(withMesh({ top: [1] })), /options.object.top must be a Uint8Array/);
+  assert.throws(() => model.generate(withMesh({ vertices: new Float32Array(4) })), /whole triples/);
+  assert.throws(() => model.generate({ ...request, steps: '10' }), /options.steps must be an integer, got 10/);
+  assert.throws(() => model.generate({ ...request, refine: 1 }), /options.refine must be a boolean, got number/);
+  assert.throws(() => model.generate({ ...request, onProgress: 'yes' }), /options.onProgress must be a function, got string/);
+  assert.throws(() => model.handFaces('x'), fails('invalid argument', /'right' or 'left', got 'x'/));
+  assert.throws(() => model.objectMesh(5), /objectMesh\(\) takes a name, got number/);
+  await assert.rejects(parseMesh('v 0 0 0', 'obj'), /the mesh file must be a Uint8Array or an ArrayBuffer, got string/);
+  await assert.rejects(parseMesh(new Uint8Array(8), 'stl'), fails('invalid argument', /'obj', 'ply' or 'glb', got 'stl'/));
+  await assert.rejects(parseMesh(new Uint8Array(512 * 2 ** 20 + 1), 'glb'), fails('invalid argument', /GLB is larger than the 512 MiB limit/));
+  // After all of that the model still generates.
+  const g = model.generate({ ...request, steps: 2, frames: 8 });
+  assert.equal(g.frames, 8);
+  g.dispose();
+});

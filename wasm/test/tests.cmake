@@ -33,6 +33,9 @@ set_tests_properties(wasm_native_reference PROPERTIES FIXTURES_REQUIRED "${T2H_W
 add_test(NAME wasm_package COMMAND ${T2H_NODE} --no-liftoff --test ${PROJECT_SOURCE_DIR}/wasm/test/package.test.mjs)
 set_tests_properties(wasm_package PROPERTIES FIXTURES_REQUIRED "wasm_module;wasm_native;${T2H_WASM_MODEL_FIXTURE}" TIMEOUT 900
   ENVIRONMENT "T2H_MODEL=${T2H_WASM_MODEL};T2H_NATIVE_JSON=${T2H_WASM_WORK}/native.json;T2H_PROMPT=${T2H_WASM_PROMPT};T2H_OBJECT=mug;T2H_SEED=${T2H_WASM_SEED};T2H_STEPS=${T2H_WASM_STEPS};T2H_WORK=${T2H_WASM_WORK}/package")
+add_test(NAME wasm_out_of_memory COMMAND ${T2H_NODE} --no-liftoff --test ${PROJECT_SOURCE_DIR}/wasm/test/out_of_memory.test.mjs)
+set_tests_properties(wasm_out_of_memory PROPERTIES FIXTURES_REQUIRED "wasm_module;${T2H_WASM_MODEL_FIXTURE}" TIMEOUT 300
+  ENVIRONMENT "T2H_MODEL=${T2H_WASM_MODEL}")
 
 if(NOT EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/playwright-core)
   message(FATAL_ERROR "The browser test needs web/node_modules (three, playwright-core): run scripts/setup.sh")

@@ -108,6 +108,13 @@ test('the page generates and plays an interaction', async (t) => {
   await upload('broken.obj', 'v 0 0 0\nf 1 2 3\n');
   await page.waitForFunction(() => document.getElementById('status').classList.contains('error'));
   assert.match(await page.textContent('#status'), /OBJ line 2/);
+  // A mesh that parses but has no surface: the generation fails and the page says why.
+  await upload('flat.obj', 'v 0 0 0\nv 0.1 0 0\nv 0.2 0 0\nf 1 2 3\n');
+  await page.waitForFunction(() => /3 vertices/.test(document.getElementById('mesh-info').textContent));
+  await page.fill('#steps', '2');
+  await page.click('#generate');
+  await page.waitForFunction(() => document.getElementById('status').classList.contains('error'), null, { timeout: 300_000 });
+  assert.match(await page.textContent('#status'), /no area to sample points from/);
   const cube = [...[0, 1].flatMap((x) => [0, 1].flatMap((y) => [0, 1].map((z) => `v ${x * 0.08} ${y * 0.08} ${z * 0.08}`))),
     'f 1 3 4 2', 'f 5 6 8 7', 'f 1 2 6 5', 'f 3 7 8 4', 'f 1 5 7 3', 'f 2 4 8 6'].join('\n');
   await upload('cube.obj', cube);
