@@ -70,6 +70,18 @@ if(T2H_PARITY_TESTS)
   set_tests_properties(train_smoke_clean PROPERTIES FIXTURES_SETUP train_smoke_clean)
   set_tests_properties(train_default_smoke PROPERTIES FIXTURES_REQUIRED train_smoke_clean FIXTURES_SETUP train_smoke
     PASS_REGULAR_EXPRESSION "export: wrote .*smoke.t2h.gguf" TIMEOUT 900)
+  # The refiner retrained alone on the smoke file's stages 3-6 (--stages-from), and a file
+  # whose vocabulary this run's data does not give (the demo model's CLIP BPE) refused.
+  add_test(NAME train_default_smoke_refit COMMAND ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/refit
+    --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf -o ${T2H_TRAIN_SMOKE}/refit/refit.t2h.gguf --force)
+  set_tests_properties(train_default_smoke_refit PROPERTIES FIXTURES_REQUIRED train_smoke
+    PASS_REGULAR_EXPRESSION "refiner: step 3/3.*export: wrote .*refit.t2h.gguf" TIMEOUT 900)
+  add_test(NAME train_default_refit_wrong_vocabulary COMMAND ${CMAKE_COMMAND}
+    "-DCOMMAND=${PY};${TOOLS}/train_default.py;--size;smoke;--work;${T2H_TRAIN_SMOKE}/refit;--stages-from;${T2H_FIXTURES}/demo.t2h.gguf;-o;${T2H_TRAIN_SMOKE}/refit/never.t2h.gguf"
+    -DEXPECT_CODE=1 "-DEXPECT_REGEX=demo.t2h.gguf' has another vocabulary than this run's data gives"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+  set_tests_properties(train_default_refit_wrong_vocabulary PROPERTIES FIXTURES_REQUIRED "train_smoke;demo_model"
+    DEPENDS train_default_smoke_refit)
   add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
   add_test(NAME reference_state_dicts COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_reference_state_dicts.py)
   t2h_unit_test(test_ops unit/test_ops.cpp)

@@ -11,12 +11,16 @@ stage is skipped, a running one continues from its last snapshot, to the same re
   3. text      CLIP's text tower architecture on it (train/text_encoder.py)
   4. length    the length CVAE; 5. contact: PointNet + the contact CVAE (train/cvaes.py)
   6. motion    the diffusion transformer (train/motion.py)
-  7. refiner   the hand refiner on the diffusion model's outputs (train/refine.py)
+  7. refiner   the hand refiner on motion sampled by the diffusion model (train/refine.py)
   8. export    the release's checkpoint files -> weights_tools/convert.py (--dataset synth)
                with the open hand, the object catalogue (one mesh per category) and the
                manifest (command, seed, sizes, steps, losses, timings, machine), which is
                stored in the file's metadata (text2hoi.training.manifest) and beside it
                (OUT.manifest.json).
+
+--stages-from FILE takes stages 3-6 (text, length, contact, motion) from a weight file this
+script made (the data and vocabulary must come out the same: same seed and size) and
+trains the refiner alone on them; the manifest keeps the file's records of those stages.
 
 --size smoke trains tiny networks for a few steps on a tiny dataset (the test of this
 script); --size default is the shipped model. Networks train with torch on CPU
@@ -38,18 +42,19 @@ TOOLS = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, TOOLS)
 import random_model  # noqa: E402
 import t2h_gguf  # noqa: E402
+from reference import load  # noqa: E402
 from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
 from reference.pipeline import HAND_PROMPTS  # noqa: E402
 from synth import dataset, hand as handlib, objects  # noqa: E402
 from train import bpe, cvaes, data as datalib, kinematics, loop, motion, refine, text_encoder  # noqa: E402
 
 SIZES = {
-    # Sized for about 80 minutes on 2 cores (text 3, length 1, contact 6, motion 50, refiner 8,
+    # Sized for about 100 minutes on 2 cores (text 7, length 1, contact 7, motion 51, refiner 26,
     # data 5): the diffusion transformer gets most of it.
     "default": dict(count=10000, text_width=256, text_layers=4, embed_dim=256, text_steps=500, text_batch=128,
                     length_steps=3000, length_batch=256, contact_steps=300, contact_batch=16,
                     d=192, layers=4, ffn=384, heads=4, motion_steps=1800, motion_batch=32,
-                    rd=128, rlayers=2, rffn=256, refiner_steps=300, refiner_batch=8),
+                    rd=128, rlayers=2, rffn=256, refiner_steps=600, refiner_batch=8),
     "smoke": dict(count=40, text_width=64, text_layers=1, embed_dim=32, text_steps=3, text_batch=8,
                   length_steps=3, length_batch=8, contact_steps=3, contact_batch=2,
                   d=32, layers=1, ffn=64, heads=2, motion_steps=3, motion_batch=4,
@@ -101,6 +106,43 @@ def global_features(pointfeat, table):
         return pointfeat.eval()(table.normalized)[:, 0, :pointfeat.global_dim]  # [K, 1024]
 
 
+def train_stages(work, size, seed, tokenizer, catalogue, train):
+    """Stages 3-6 trained here: (clip, length CVAE, PointNet, contact CVAE, texthom, data, records)."""
+    clip = text_encoder.build(len(tokenizer.tokens), size["text_width"], size["text_layers"], size["embed_dim"])
+    records = {"text_encoder": text_encoder.train(work, clip, tokenizer, catalogue, size["text_steps"],
+                                                  size["text_batch"], seed)}
+    data = datalib.MotionData(train, text_encoder.encode(clip.eval(), tokenizer, [str(t) for t in train.a["text"]]))
+    length_model, records["seq_cvae"] = cvaes.train_length(work, data, size["length_steps"], size["length_batch"], seed)
+    pointfeat, contact, records["contact"] = cvaes.train_contact(work, data, size["contact_steps"],
+                                                                 size["contact_batch"], seed)
+    texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
+    records["texthom"] = motion.train(work, texthom, data, global_features(pointfeat, data.objects),
+                                      hands_of(handlib.default_hand_path()), size["motion_steps"],
+                                      size["motion_batch"], seed)
+    return clip, length_model, pointfeat, contact, texthom, data, records
+
+
+def stages_from_file(path, tokenizer, train):
+    """Stages 3-6 read from a weight file of this script, with its manifest's records of them."""
+    file = t2h_gguf.read(path)
+    if list(file.value("tokenizer.ggml.tokens")) != list(tokenizer.tokens):
+        raise SystemExit(f"train_default: '{path}' has another vocabulary than this run's data gives "
+                         "(made with another --seed or --size?)")
+    models = load.load_models(file)
+    old = json.loads(file.value("text2hoi.training.manifest"))
+    records = {k: dict(old["stages"][k], taken_from=os.path.basename(path))
+               for k in ("text_encoder", "seq_cvae", "contact", "texthom")}
+    # Where those stages were trained: the file's own run (and any it was taken from).
+    records["origin"] = {k: old[k] for k in ("command", "date", "machine", "stages_from") if k in old}
+    data = datalib.MotionData(train, text_encoder.encode(models.clip, tokenizer, [str(t) for t in train.a["text"]]))
+    return models.clip, models.seq_cvae, models.pointfeat, models.contact, models.texthom, data, records
+
+
+def hands_of(hand_path):
+    hand_file = t2h_gguf.read(hand_path)
+    return {side: kinematics.TorchHand(hand_file, side) for side in ("left", "right")}
+
+
 def machine():
     return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
             "cpus": os.cpu_count(), "torch": torch.__version__, "threads": torch.get_num_threads(),
@@ -118,6 +160,8 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--force", action="store_true", help="replace an existing output file")
+    p.add_argument("--stages-from", metavar="FILE", help="take the text, length, contact and motion stages from this "
+                   "weight file (made by this script) and train the refiner alone")
     args = p.parse_args(argv)
     if os.path.exists(args.out) and not args.force:
         raise SystemExit(f"train_default: '{args.out}' exists (pass --force to replace it)")
@@ -130,27 +174,18 @@ def main(argv=None):
     catalogue = [(catalogue_name(c), c) for c in objects.CATEGORIES]
     vocab, tokenizer = stage_bpe(work, train, catalogue, args.seed)
 
-    clip = text_encoder.build(len(tokenizer.tokens), size["text_width"], size["text_layers"], size["embed_dim"])
-    records = {"text_encoder": text_encoder.train(work, clip, tokenizer, catalogue,
-                                     size["text_steps"], size["text_batch"], args.seed)}
-    c_text = text_encoder.encode(clip.eval(), tokenizer, [str(t) for t in train.a["text"]])
-    data = datalib.MotionData(train, c_text)
-
-    length_model, records["seq_cvae"] = cvaes.train_length(work, data, size["length_steps"],
-                                              size["length_batch"], args.seed)
-    pointfeat, contact, records["contact"] = cvaes.train_contact(work, data, size["contact_steps"],
-                                                   size["contact_batch"], args.seed)
-    g = global_features(pointfeat, data.objects)
-
+    origin = None
+    if args.stages_from:
+        clip, length_model, pointfeat, contact, texthom, data, records = stages_from_file(args.stages_from, tokenizer,
+                                                                                          train)
+        origin = dict(records.pop("origin"), file=os.path.basename(args.stages_from))
+    else:
+        clip, length_model, pointfeat, contact, texthom, data, records = train_stages(work, size, args.seed, tokenizer,
+                                                                                      catalogue, train)
     hand_path = handlib.default_hand_path()
-    hand_file = t2h_gguf.read(hand_path)
-    hands = {side: kinematics.TorchHand(hand_file, side) for side in ("left", "right")}
-    texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
-    records["texthom"] = motion.train(work, texthom, data, g, hands, size["motion_steps"],
-                               size["motion_batch"], args.seed)
     refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
-    records["refiner"] = refine.train(work, refiner, texthom.eval(), data, g, hands,
-                               size["refiner_steps"], size["refiner_batch"], args.seed)
+    records["refiner"] = refine.train(work, refiner, texthom.eval(), data, global_features(pointfeat, data.objects),
+                                      hands_of(hand_path), size["refiner_steps"], size["refiner_batch"], args.seed)
 
     # Export: the release's checkpoint files, then the converter.
     ckpt = os.path.join(work, "checkpoints")
@@ -176,9 +211,13 @@ def main(argv=None):
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "losses": {"motion": "L_diff (translations x10) + 30 L_dm + L_ro", "refiner":
-                   "L_simple (translations x10) + 1e3 L_penet + 0.5 L_contact", "contact": "BCE + Dice + 1e-3 KL",
+                   ("L_keep (to the coarse hand, translations x10) + 10 L_vel + L_grasp (finger rot6d to the "
+                   "time-warped ground truth; x0.1 off must-hold frames) + 1e4 L_penet (deepest vertex per frame) + "
+                   "5 L_contact (3 fingertips nearest the moving object), on DDIM-10 samples"), "contact": "BCE + Dice + 1e-3 KL",
                    "length": "MSE + 1e-3 KL", "text": "hand and object lookup cross-entropy + verb + direction heads"},
     }
+    if origin:
+        manifest["stages_from"] = origin
     manifest_path = os.path.join(work, "manifest.json")
     with open(manifest_path, "w") as f:
         json.dump(manifest, f, indent=1, sort_keys=True)

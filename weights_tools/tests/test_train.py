@@ -4,7 +4,9 @@ BPE: deterministic, every corpus word one token, unknown words still encodable, 
 reads back through the reference tokenizer; the training hand layer equals synth/hand.py
 (joints and vertices, 1e-6 m); the training loop resumed from a snapshot ends with the same
 weights as an uninterrupted run (bit for bit); the losses of each stage are finite on a
-tiny batch and the motion losses vanish for a perfect prediction.
+tiny batch and the motion losses vanish for a perfect prediction; the refiner's must-hold
+frames are those where the object moves faster than 3 cm/s; time warping matches equal
+object motions frame by frame and a later motion at the same heights.
 
 Run:  /usr/bin/python3 -m unittest weights_tools/tests/test_train.py      (~20 s)
 """
@@ -24,7 +26,7 @@ import t2h_gguf  # noqa: E402
 from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
 from reference.refiner import rot6d_to_rotmat  # noqa: E402
 from synth import hand as handlib  # noqa: E402
-from train import bpe, kinematics, loop, motion  # noqa: E402
+from train import bpe, kinematics, loop, motion, refine  # noqa: E402
 
 CORPUS = ["Pick up the mug with your right hand.", "Pass the bottle from the left hand to the right hand.",
           "Using both hands, hand over the ball.", "Shake the knife."]
@@ -75,6 +77,27 @@ class KinematicsTest(unittest.TestCase):
             x.requires_grad_(True)
             th.joints(x).sum().backward()
             self.assertTrue(torch.isfinite(x.grad).all())
+
+
+class HoldingFramesTest(unittest.TestCase):
+    def test_frames_where_the_object_moves(self):
+        x = torch.zeros(1, 6, 4, 3)
+        x[0, 3:, :, 2] = 0.01                     # lifted 1 cm between frames 2 and 3: 0.3 m/s
+        x[0, 4:, 0, 2] = 0.0105                   # one point a further 0.5 mm: 1.5 cm/s, below 3 cm/s
+        valid = torch.tensor([[True] * 5 + [False]])
+        self.assertEqual(refine.holding_frames(x, valid).tolist(), [[False, False, True, False, False, False]])
+
+
+class AlignFramesTest(unittest.TestCase):
+    def test_same_motion_is_matched_frame_by_frame_and_a_late_one_waits(self):
+        t = torch.linspace(0, 1, 60)
+        lift = lambda start: torch.cat([torch.clamp((t - start) * 4, 0, 1)[:, None].expand(-1, 3),  # noqa: E731
+                                        torch.zeros(60, 7)], 1)
+        self.assertTrue(torch.equal(refine.align_frames(lift(0.3), lift(0.3)), torch.arange(60)))
+        match = refine.align_frames(lift(0.2), lift(0.5))   # the ground truth lifts 18 frames later
+        self.assertTrue(bool((match[1:] >= match[:-1]).all()))
+        for frame in (20, 25, 30):      # mid-lift: the same height, within one frame of the ramp (4/59)
+            self.assertLess(abs(float(lift(0.5)[match[frame], 0] - lift(0.2)[frame, 0])), 4 / 59)
 
 
 class LoopTest(unittest.TestCase):

@@ -1,95 +1,210 @@
-"""Stage 5: the hand refiner, trained on the frozen diffusion model's outputs.
+"""Stage 5: the hand refiner, trained on motion sampled by the frozen diffusion model.
 
-Inputs are the diffusion model's x0 predictions from the ground truth noised at a random
-step t < t_max (one network pass, instead of a full 1000-step sampling per example:
-the refiner sees coarse motion with the errors the denoiser makes, at a fraction of the
-cost), assembled exactly as at inference (reference.refiner.assemble_refiner_input:
-coarse hand, its 21 joints, their attention to the nearest posed object point, point
-norms, contact map). Losses (architecture.md section 12), over valid frames:
+Inputs are what the refiner meets at inference: coarse motion sampled from noise by the
+frozen diffusion model (DDIM, ``sample_steps`` respaced steps, the training example's
+condition, ground-truth contact map and length), assembled exactly as at inference
+(reference.refiner.assemble_refiner_input: coarse hand, its 21 joints, their attention to
+the nearest posed object point, point norms, contact map).
 
-    L = L_simple + w_penet L_penet + w_contact L_contact
-    L_simple   MSE to the ground-truth hand vectors (translations weighted as in motion.py)
-    L_penet    mean squared depth of refined hand vertices (a fixed subset) below the
-               object surface: depth = max(0, -(v - p) . n), p the nearest posed object
-               point, n its posed outward normal
-    L_contact  L1 distance of refined joints that are within 2 cm of the object to
-               their nearest object point
+A sampled motion is not a noisy copy of its training example: its object moves along its
+own path, on its own timing, and the refiner sees the object only through point norms and
+per-joint nearest points, so it cannot learn where the ground truth's hand would be
+(measured: regressing to the ground truth carried along with the sampled object did not
+lower its error in 200 steps). What it can learn is a local correction, so it is trained
+as one. Losses (architecture.md section 12 names L_simple, L_penet, L_contact), over valid
+frames:
+
+    L = L_keep + w_vel L_vel + L_grasp + w_penet L_penet + w_contact L_contact
+    L_keep     MSE to the coarse hand vectors (translations x10): move only as needed
+    L_vel      MSE of frame-to-frame differences to the coarse hand's (adds no jitter)
+    L_grasp    MSE of the 15 finger rotations (rot6d) to the ground truth's at the frame
+               that dynamic time warping of the two object motions matches
+               (``align_frames``): the grasp's finger shape; weight 1 on the frames where
+               the sampled object moves, ``far_weight`` elsewhere
+    L_penet    mean over frames of the squared depth of the deepest refined hand vertex
+               (of a random subset) below the object surface: depth = max(0, -(v - p) . n),
+               p the nearest posed object point, n its posed outward normal
+    L_contact  on frames where the sampled object moves (a point faster than 3 cm/s:
+               the evaluation's must-hold frames) and the hand is within 5 cm of it, the
+               mean distance of its 3 fingertips nearest the object to the object
 The object pose stays the coarse one (the refiner changes hands only).
 """
 
+import numpy as np
 import torch
 
+from reference.diffusion import Schedule, texthom_denoiser
 from reference.refiner import Refiner, assemble_refiner_input, rot6d_to_rotmat, transform_object_points
-from reference.diffusion import Schedule
 
 from . import loop, motion
 
-__all__ = ["build", "train", "refiner_inputs"]
+__all__ = ["build", "train", "refiner_inputs", "sample_coarse", "align_frames", "aligned_hands", "holding_frames"]
 
 
 def build(d, layers, ffn, heads, num_points):
     torch.manual_seed(1)
-    return Refiner(hand_input_nfeats=99 + 63 + 63 + 2 * num_points, latent_dim=d, ff_size=ffn, num_layers=layers,
-                   num_heads=heads, dropout=0.0)
+    net = Refiner(hand_input_nfeats=99 + 63 + 63 + 2 * num_points, latent_dim=d, ff_size=ffn, num_layers=layers,
+                  num_heads=heads, dropout=0.0)
+    # Output offsets start at zero: training starts from "keep the coarse hand".
+    for p in (*net.out_fc_lhand.parameters(), *net.out_fc_rhand.parameters()):
+        torch.nn.init.zeros_(p)
+    return net
 
 
-def refiner_inputs(hands, coarse, posed, contact, valid_l, valid_r):
-    """Refiner inputs per hand [B, L, 2273] from coarse (left, right) vectors (zero where absent)."""
+def refiner_inputs(hands, coarse, posed, contact, valid_l, valid_r, rows=128):
+    """Refiner inputs per hand [B, L, 2273] from coarse (left, right) vectors (zero where absent).
+    Frames go ``rows`` at a time: the input's nearest-point search holds rows x 21 x N x 3 floats."""
     out = []
     for side, x, m in (("left", coarse[0], valid_l), ("right", coarse[1], valid_r)):
         inp = torch.zeros(*x.shape[:2], 99 + 126 + 2 * posed.shape[2])
         if bool(m.any()):
-            joints = hands[side].joints(x[m])  # [M, 21, 3]
+            xm, pm, cm = x[m], posed[m], contact[m.nonzero()[:, 0]]
+            joints = hands[side].joints(xm)  # [M, 21, 3]
             # One frame per row (each row has its own sequence's contact map).
-            rows = assemble_refiner_input(x[m][:, None], joints[:, None], posed[m][:, None], contact[m.nonzero()[:, 0]])
-            inp[m] = rows[:, 0]
+            inp[m] = torch.cat([assemble_refiner_input(xm[k:k + rows, None], joints[k:k + rows, None],
+                                                       pm[k:k + rows, None], cm[k:k + rows])[:, 0]
+                                for k in range(0, len(xm), rows)])
         out.append(inp)
     return out
 
 
-def surface_terms(hands, side, x, posed, normals, rot, vertex_idx):
-    """(mean squared penetration depth, mean L1 pull of near joints) for hand vectors x [M, 99]."""
-    verts = hands[side].vertices(x, vertex_idx)              # [M, V', 3]
-    d = torch.cdist(verts, posed)                             # [M, V', N]
-    nearest = d.argmin(-1)
-    p = torch.gather(posed, 1, nearest[..., None].expand(-1, -1, 3))
-    n = torch.gather(normals @ rot.transpose(-1, -2), 1, nearest[..., None].expand(-1, -1, 3))
-    depth = torch.relu(-((verts - p) * n).sum(-1))
-    j = hands[side].joints(x)
-    dj = torch.cdist(j, posed).min(-1).values                # [M, 21]
-    near = dj < motion.CONTACT_DISTANCE
-    pull = (dj * near).sum() / near.sum().clamp(min=1)
-    return (depth ** 2).mean(), pull
+def sample_coarse(texthom, schedule, b, global_feat, gen):
+    """(left, right, object) motion sampled from noise with DDIM (eta 0) on ``schedule``."""
+    feat = motion.object_condition(global_feat[b["obj"]], b["contact"], b["scale"], b["centroid"])
+    denoise = texthom_denoiser(texthom, feat, b["c_text"], b["valid_l"], b["valid_r"], b["valid"])
+    x_T = tuple(torch.randn(b[k].shape, generator=gen) for k in ("x_lhand", "x_rhand", "x_obj"))
+    return schedule.sample(denoise, x_T, None, method="ddim")
 
 
-def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, lr=2e-4, t_max=400,
-          translation_weight=10.0, penet_weight=1e3, contact_weight=0.5, vertices_per_step=256):
-    schedule = Schedule()
+def align_frames(a, b):
+    """For each frame of object motion a [L, 10], the frame of b [L, 10] that dynamic time
+    warping matches to it (features: the change since frame 0, translations x10)."""
+    def features(x):
+        f = (x - x[:1]).numpy().astype(np.float64)
+        f[:, :3] *= 10.0
+        return f
+
+    fa, fb = features(a), features(b)
+    n = len(fa)
+    cost = ((fa[:, None, :] - fb[None, :, :]) ** 2).sum(-1)
+    acc = np.full((n + 1, n + 1), np.inf)
+    acc[0, 0] = 0.0
+    for i in range(1, n + 1):
+        row, prev, c = acc[i], acc[i - 1], cost[i - 1]
+        for j in range(1, n + 1):
+            row[j] = c[j - 1] + min(prev[j], prev[j - 1], row[j - 1])
+    match = np.zeros(n, dtype=np.int64)
+    i, j = n, n
+    while i > 0:  # back along the cheapest path; the last match of each frame of a is kept
+        match[i - 1] = j - 1
+        step = int(np.argmin((acc[i - 1, j - 1], acc[i - 1, j], acc[i, j - 1] if j > 1 else np.inf)))
+        i, j = (i - 1, j - 1) if step == 0 else (i - 1, j) if step == 1 else (i, j - 1)
+        j = max(j, 1)
+    return torch.from_numpy(match)
+
+
+def aligned_hands(b, coarse_obj):
+    """Each hand's ground truth (left, right) [B, L, 99] at the frames ``align_frames`` matches
+    to the sampled object motion (zero where a hand is absent)."""
+    out = []
+    for key, mask in (("x_lhand", "valid_l"), ("x_rhand", "valid_r")):
+        t = torch.zeros_like(b[key])
+        for i in range(len(t)):
+            if bool(b[mask][i].any()):
+                n = int(b["length"][i])
+                t[i, :n] = b[key][i, align_frames(coarse_obj[i, :n], b["x_obj"][i, :n])]
+        out.append(t)
+    return out
+
+
+def holding_frames(posed, valid, speed=0.03, fps=30.0):
+    """[B, L] frames where some posed object point [B, L, N, 3] moves faster than ``speed``
+    (m/s; the last frame takes its predecessor's)."""
+    v = (posed[:, 1:] - posed[:, :-1]).norm(dim=-1).max(-1).values * fps
+    return (torch.cat([v, v[:, -1:]], 1) > speed) & valid
+
+
+def nearest_points(a, points, rows=64):
+    """Index of the point nearest to each of a [M, K, 3] among points [M, N, 3] (no gradient;
+    |a|^2 - 2 a.p + |p|^2 by batched products, ``rows`` at a time)."""
+    with torch.no_grad():
+        out = []
+        for k in range(0, len(a), rows):
+            x, p = a[k:k + rows], points[k:k + rows]
+            d2 = torch.baddbmm((p * p).sum(-1)[:, None, :], x, p.transpose(1, 2), alpha=-2.0)
+            out.append(d2.argmin(-1))
+        return torch.cat(out)
+
+
+def surface_terms(hand, x, posed, normals, rot, vertex_idx, holding):
+    """(mean over frames of the squared deepest penetration, mean over the frames marked
+    holding of the distance of the 3 fingertips nearest the object) for hand vectors
+    x [M, 99] against posed points [M, N, 3]."""
+    def gather(table, idx):
+        return torch.gather(table, 1, idx[..., None].expand(-1, -1, 3))
+
+    verts = hand.vertices(x, vertex_idx)                      # [M, V', 3]
+    nearest = nearest_points(verts, posed)
+    depth = torch.relu(-((verts - gather(posed, nearest)) * gather(normals @ rot.transpose(-1, -2), nearest)).sum(-1))
+    joints = hand.joints(x)                                   # [M, 21, 3]
+    dj = (joints - gather(posed, nearest_points(joints, posed))).norm(dim=-1)
+    with torch.no_grad():
+        holding = holding & (dj.min(-1).values < HAND_NEAR)
+    tips = dj[:, FINGERTIPS].topk(3, dim=-1, largest=False).values.mean(-1)
+    pull = (tips * holding).sum() / holding.sum().clamp(min=1)
+    return (depth.max(-1).values ** 2).mean(), pull
+
+
+def velocity_mse(out, target, mask, weights):
+    pair = mask[:, 1:] & mask[:, :-1]
+    return motion.masked_mse(out[:, 1:] - out[:, :-1], target[:, 1:] - target[:, :-1], pair, weights)
+
+
+HAND_NEAR = 0.05            # L_contact: hands this close to the moving object
+FINGERTIPS = slice(16, 21)  # the 5 tip joints appended after MANO's 16
+
+
+def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, lr=4e-4, sample_steps=10, far_weight=0.1,
+          translation_weight=10.0, velocity_weight=10.0, penet_weight=1e4, contact_weight=5.0, vertices_per_step=128,
+          surface_rows=384):
+    sampler = Schedule().respaced(sample_steps)
     optimizer = torch.optim.AdamW(refiner.parameters(), lr=lr)
     texthom.eval()
     w_hand = motion.feature_weights(99, translation_weight)
+    w_fingers = torch.zeros(99)
+    w_fingers[9:] = 1.0
     num_vertices = hands["right"].num_vertices
 
     def step_fn(step, rng, gen):
         b = data.batch(rng, batch)
         with torch.no_grad():
-            preds, _ = motion.noised_prediction(texthom, schedule, b, global_feat, gen, t_max)
-            posed = transform_object_points(preds[2], b["points"], motion.OBJECT_CONVENTION, b["top"])  # [B, L, N, 3]
-            inputs = refiner_inputs(hands, preds, posed, b["contact"], b["valid_l"], b["valid_r"])
-            rot = rot6d_to_rotmat(preds[2][..., 3:9])
+            coarse = sample_coarse(texthom, sampler, b, global_feat, gen)
+            posed = transform_object_points(coarse[2], b["points"], motion.OBJECT_CONVENTION, b["top"])  # [B, L, N, 3]
+            inputs = refiner_inputs(hands, coarse, posed, b["contact"], b["valid_l"], b["valid_r"])
+            rot = rot6d_to_rotmat(coarse[2][..., 3:9])
+            gt = aligned_hands(b, coarse[2])
+            holding = holding_frames(posed, b["valid"])
+            grasp_weight = far_weight + (1 - far_weight) * holding.float()
         out_l, out_r = refiner(inputs[0], inputs[1], b["valid_l"], b["valid_r"])
         vidx = torch.randperm(num_vertices, generator=gen)[:vertices_per_step]
-        simple, penet, pull = 0.0, 0.0, 0.0
-        for side, out, key, mask in (("left", out_l, "x_lhand", "valid_l"), ("right", out_r, "x_rhand", "valid_r")):
+        terms = dict.fromkeys(("keep", "vel", "grasp", "penet", "contact"), 0.0)
+        for k, (side, out, mask) in enumerate((("left", out_l, "valid_l"), ("right", out_r, "valid_r"))):
             m = b[mask]
             if not bool(m.any()):
                 continue
-            simple = simple + motion.masked_mse(out, b[key], m, w_hand)
+            terms["keep"] = terms["keep"] + motion.masked_mse(out, coarse[k], m, w_hand)
+            terms["vel"] = terms["vel"] + velocity_mse(out, coarse[k], m, w_hand)
+            terms["grasp"] = terms["grasp"] + motion.masked_mse(out, gt[k], grasp_weight * m, w_fingers)
+            # The surface terms on a random subset of the frames (their nearest-point search is
+            # the costly part of a step).
+            rows = torch.randperm(int(m.sum()), generator=gen)[:surface_rows]
             normals = b["normals"][m.nonzero()[:, 0]]
-            pen, pl = surface_terms(hands, side, out[m], posed[m], normals, rot[m], vidx)
-            penet, pull = penet + pen, pull + pl
-        loss = simple + penet_weight * penet + contact_weight * pull
-        return {"loss": loss, "simple": simple, "penet": penet, "contact": pull}
+            pen, pull = surface_terms(hands[side], out[m][rows], posed[m][rows], normals[rows], rot[m][rows], vidx,
+                                      holding[m][rows])
+            terms["penet"], terms["contact"] = terms["penet"] + pen, terms["contact"] + pull
+        loss = (terms["keep"] + velocity_weight * terms["vel"] + terms["grasp"] + penet_weight * terms["penet"] +
+                contact_weight * terms["contact"])
+        return {"loss": loss, **terms}
 
     return loop.run(work, "refiner", refiner, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, steps // 50),
                     log_every=25)
