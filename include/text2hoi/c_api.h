@@ -232,6 +232,7 @@ t2h_status_code t2h_generation_json(const t2h_generation* generation, char* out,
 
 #include <algorithm>
 #include <cstring>
+#include <type_traits>
 #include <memory>
 #include <new>
 #include <optional>
@@ -306,6 +307,15 @@ t2h_status_code c_call(t2h_error* error, F&& body) noexcept {
   }
 }
 
+// The integer a C caller put in an enum (C allows any int there; C++'s enum type may not
+// hold it, so the value is read as the enum's underlying integer, never as the enum).
+template <class E>
+long long c_enum_value(const E& field) {
+  std::underlying_type_t<E> v;
+  std::memcpy(&v, &field, sizeof v);
+  return static_cast<long long>(v);
+}
+
 inline CStatus c_null(const char* function, const char* argument) {
   return CStatus(T2H_INVALID_ARGUMENT, std::string(function) + ": " + argument + " is NULL");
 }
@@ -330,7 +340,8 @@ inline CStatus c_adopt_model(Result<Model> loaded, t2h_model** out) {
   return {};
 }
 
-inline CStatus c_hand_type(t2h_hand_type h, std::optional<HandType>& out) {
+inline CStatus c_hand_type(const t2h_hand_type& field, std::optional<HandType>& out) {
+  const long long h = c_enum_value(field);
   switch (h) {
     case T2H_HAND_AUTO: out.reset(); return {};
     case T2H_HAND_RIGHT: out = HandType::right; return {};
@@ -338,7 +349,7 @@ inline CStatus c_hand_type(t2h_hand_type h, std::optional<HandType>& out) {
     case T2H_HAND_BOTH: out = HandType::both; return {};
   }
   return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->hand must be T2H_HAND_AUTO, _RIGHT, _LEFT or _BOTH, got " +
-                                           std::to_string(static_cast<int>(h)));
+                                           std::to_string(h));
 }
 
 // The C++ options of `c`; the object's arrays are copied into `g`, which keeps them.
@@ -349,10 +360,11 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
   if (c.object_vertex_top && !c.object_vertices)
     return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->object_vertex_top needs object_vertices");
   if (CStatus s = c_hand_type(c.hand, o.hand); s.code != T2H_OK) return s;
-  if (c.sampler != T2H_SAMPLER_DDPM && c.sampler != T2H_SAMPLER_DDIM)
+  const long long sampler = c_enum_value(c.sampler);
+  if (sampler != T2H_SAMPLER_DDPM && sampler != T2H_SAMPLER_DDIM)
     return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->sampler must be T2H_SAMPLER_DDPM or _DDIM, got " +
-                                             std::to_string(static_cast<int>(c.sampler)));
-  o.sampler = c.sampler == T2H_SAMPLER_DDIM ? SamplerMethod::ddim : SamplerMethod::ddpm;
+                                             std::to_string(sampler));
+  o.sampler = sampler == T2H_SAMPLER_DDIM ? SamplerMethod::ddim : SamplerMethod::ddpm;
   o.steps = c.steps;
   o.ddim_eta = c.ddim_eta;
   o.guidance = c.guidance == 0.f ? 1.f : c.guidance;
@@ -381,11 +393,12 @@ constexpr const char* c_array_names[] = {
     "T2H_ARRAY_TEXT_FEATURE"};
 
 // The tensor behind `which`, or why there is none.
-inline CStatus c_array(const char* function, const t2h_generation* generation, t2h_array which, const Tensor*& out) {
+inline CStatus c_array(const char* function, const t2h_generation* generation, const t2h_array& field, const Tensor*& out) {
   if (!generation) return c_null(function, "generation");
-  const int index = static_cast<int>(which);
+  const long long index = c_enum_value(field);
   if (index < 0 || index > T2H_ARRAY_TEXT_FEATURE)
     return CStatus(T2H_INVALID_ARGUMENT, std::string(function) + ": there is no array " + std::to_string(index));
+  const t2h_array which = static_cast<t2h_array>(index);
   const Generation& g = generation->result;
   if (which <= T2H_ARRAY_LEFT_JOINTS) {
     const bool right = which <= T2H_ARRAY_RIGHT_JOINTS;
@@ -408,9 +421,9 @@ inline CStatus c_array(const char* function, const t2h_generation* generation, t
 extern "C" {
 
 const char* t2h_status_code_name(t2h_status_code code) {
-  const int c = static_cast<int>(code);
+  const long long c = t2h::detail::c_enum_value(code);
   if (c >= T2H_OK && c <= T2H_CANCELLED) return t2h::status_code_name(static_cast<t2h::StatusCode>(c));
-  switch (code) {
+  switch (c) {
     case T2H_BUFFER_TOO_SMALL: return "buffer too small";
     case T2H_OUT_OF_MEMORY: return "out of memory";
     case T2H_INTERNAL_ERROR: return "internal error";
@@ -457,9 +470,10 @@ t2h_status_code t2h_model_hand_faces(const t2h_model* model, t2h_hand_type side,
                                      t2h_error* error) {
   return t2h::detail::c_call(error, [&]() -> t2h::detail::CStatus {
     if (!model) return t2h::detail::c_null("t2h_model_hand_faces", "model");
-    if (side != T2H_HAND_RIGHT && side != T2H_HAND_LEFT)
+    const long long hand = t2h::detail::c_enum_value(side);
+    if (hand != T2H_HAND_RIGHT && hand != T2H_HAND_LEFT)
       return t2h::detail::CStatus(T2H_INVALID_ARGUMENT, "t2h_model_hand_faces: side must be T2H_HAND_RIGHT or T2H_HAND_LEFT");
-    const std::vector<int64_t>& faces = model->model.pipeline().hand_layer(side == T2H_HAND_RIGHT).faces();
+    const std::vector<int64_t>& faces = model->model.pipeline().hand_layer(hand == T2H_HAND_RIGHT).faces();
     return t2h::detail::c_copy_out("the hand's faces", faces.data(), faces.size(), out, capacity, count);
   });
 }

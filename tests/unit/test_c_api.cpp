@@ -342,6 +342,13 @@ TEST_CASE("bad options, unknown objects and absent hands") {
   t2h_generation_free(g);
 }
 
+// Stores an int in an enum field as a C caller may (C++ could not hold 7 in t2h_sampler).
+template <class E>
+void as_c_caller(E& field, int value) {
+  static_assert(sizeof(E) == sizeof(int), "C enums are int-sized here");
+  std::memcpy(&field, &value, sizeof value);
+}
+
 TEST_CASE("options out of range and bad text are refused with their message") {
   Fixture& f = fixture();
   t2h_error err;
@@ -352,10 +359,10 @@ TEST_CASE("options out of range and bad text are refused with their message") {
     CHECK_MESSAGE(std::string(err.message).find(message) != std::string::npos, err.message);
   };
   t2h_generate_options o = short_run("Pick up the mug.");
-  o.sampler = t2h_sampler(7);
+  as_c_caller(o.sampler, 7);
   refuses(o, "options->sampler must be T2H_SAMPLER_DDPM or _DDIM, got 7");
   o = short_run("Pick up the mug.");
-  o.hand = t2h_hand_type(9);
+  as_c_caller(o.hand, 9);
   refuses(o, "options->hand must be T2H_HAND_AUTO, _RIGHT, _LEFT or _BOTH, got 9");
   o = short_run("Pick up the mug.");
   o.steps = 1;
