@@ -36,6 +36,8 @@ import torch
 from reference.diffusion import Schedule, texthom_denoiser
 from reference.refiner import Refiner, assemble_refiner_input, rot6d_to_rotmat, transform_object_points
 
+from evaluate import physical
+
 from . import loop, motion
 
 __all__ = ["build", "train", "refiner_inputs", "sample_coarse", "align_frames", "aligned_hands", "holding_frames"]
@@ -106,20 +108,20 @@ def align_frames(a, b):
 def aligned_hands(b, coarse_obj):
     """Each hand's ground truth (left, right) [B, L, 99] at the frames ``align_frames`` matches
     to the sampled object motion (zero where a hand is absent)."""
-    out = []
-    for key, mask in (("x_lhand", "valid_l"), ("x_rhand", "valid_r")):
-        t = torch.zeros_like(b[key])
-        for i in range(len(t)):
+    out = [torch.zeros_like(b["x_lhand"]), torch.zeros_like(b["x_rhand"])]
+    for i in range(len(coarse_obj)):
+        n = int(b["length"][i])
+        match = align_frames(coarse_obj[i, :n], b["x_obj"][i, :n])  # once for both hands
+        for t, key, mask in zip(out, ("x_lhand", "x_rhand"), ("valid_l", "valid_r")):
             if bool(b[mask][i].any()):
-                n = int(b["length"][i])
-                t[i, :n] = b[key][i, align_frames(coarse_obj[i, :n], b["x_obj"][i, :n])]
-        out.append(t)
+                t[i, :n] = b[key][i, match]
     return out
 
 
-def holding_frames(posed, valid, speed=0.03, fps=30.0):
+def holding_frames(posed, valid, speed=physical.HOLD_SPEED, fps=30.0):
     """[B, L] frames where some posed object point [B, L, N, 3] moves faster than ``speed``
-    (m/s; the last frame takes its predecessor's)."""
+    (m/s): the evaluation's must-hold rule (evaluate/physical.must_hold), batched, with
+    forward differences (the last frame takes its predecessor's)."""
     v = (posed[:, 1:] - posed[:, :-1]).norm(dim=-1).max(-1).values * fps
     return (torch.cat([v, v[:, -1:]], 1) > speed) & valid
 
