@@ -82,6 +82,17 @@ if(T2H_PARITY_TESTS)
     -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
   set_tests_properties(train_default_refit_wrong_vocabulary PROPERTIES FIXTURES_REQUIRED "train_smoke;demo_model"
     DEPENDS train_default_smoke_refit)
+  # The motion stage and the refiner trained anew on the smoke file's stages 3-5.
+  add_test(NAME train_default_smoke_retrain_motion COMMAND ${PY} ${TOOLS}/train_default.py --size smoke
+    --work ${T2H_TRAIN_SMOKE}/remotion --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --retrain-motion
+    -o ${T2H_TRAIN_SMOKE}/remotion/remotion.t2h.gguf --force)
+  set_tests_properties(train_default_smoke_retrain_motion PROPERTIES FIXTURES_REQUIRED train_smoke
+    PASS_REGULAR_EXPRESSION "texthom: step 3/3.*refiner: step 3/3.*export: wrote .*remotion.t2h.gguf" TIMEOUT 900)
+  add_test(NAME train_default_retrain_motion_alone COMMAND ${CMAKE_COMMAND}
+    "-DCOMMAND=${PY};${TOOLS}/train_default.py;--size;smoke;--work;${T2H_TRAIN_SMOKE}/remotion;--retrain-motion;-o;${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf"
+    -DEXPECT_CODE=1 "-DEXPECT_REGEX=--retrain-motion needs --stages-from FILE"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+  set_tests_properties(train_default_retrain_motion_alone PROPERTIES FIXTURES_REQUIRED train_smoke)
   add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
   add_test(NAME reference_state_dicts COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_reference_state_dicts.py)
   t2h_unit_test(test_ops unit/test_ops.cpp)

@@ -27,8 +27,10 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import t2h_gguf  # noqa: E402
-from evaluate import classifier, generate, motion, physical, table, text_metrics  # noqa: E402
+from evaluate import classifier, denoising, generate, motion, physical, table, text_metrics  # noqa: E402
+from reference import load  # noqa: E402
 from synth import dataset, hand as handlib, objects  # noqa: E402
+from train import data as datalib, text_encoder  # noqa: E402
 
 
 def machine():
@@ -83,6 +85,14 @@ def main(argv=None):
     timing["text"] = time.time() - t
 
     items = list(range(min(args.count, len(heldout))))
+    t = time.time()
+    models = load.load_models(weights)
+    probe = datalib.MotionData(heldout, text_encoder.encode(models.clip, models.tokenizer,
+                                                            [str(s) for s in heldout.a["text"]]))
+    batch = probe.batch(None, len(items), idx=items)
+    denoiser = denoising.x0_errors(models.texthom, models.schedule, batch,
+                                   denoising.condition_of(models.pointfeat, probe, batch))
+    timing["denoiser"] = time.time() - t
     mm_items = items[:args.mm_prompts] if args.mm_seeds > 1 else []
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or tmp
@@ -151,6 +161,7 @@ def main(argv=None):
         "text_agreement": f"{agree}/{len(items)} items (hand type and length)",
         "text": table.text_row(heldout, predictions, stages.object_names),
         "physical": {key: physical.summarize(frames[key]) for key, _ in table.ROWS if frames[key]},
+        "denoiser": denoiser,
         "classifier": dict(rows, file=model_path), "timing_s": timing, "notes": notes}
     report["targets"] = table.targets(report)
     print(table.format_table(report))

@@ -21,6 +21,7 @@ stage is skipped, a running one continues from its last snapshot, to the same re
 --stages-from FILE takes stages 3-6 (text, length, contact, motion) from a weight file this
 script made (the data and vocabulary must come out the same: same seed and size) and
 trains the refiner alone on them; the manifest keeps the file's records of those stages.
+With --retrain-motion the motion stage is trained anew as well.
 
 --size smoke trains tiny networks for a few steps on a tiny dataset (the test of this
 script); --size default is the shipped model. Networks train with torch on CPU
@@ -101,11 +102,6 @@ def write_catalogue(work, train, catalogue):
     return paths
 
 
-def global_features(pointfeat, table):
-    with torch.no_grad():
-        return pointfeat.eval()(table.normalized)[:, 0, :pointfeat.global_dim]  # [K, 1024]
-
-
 def train_stages(work, size, seed, tokenizer, catalogue, train):
     """Stages 3-6 trained here: (clip, length CVAE, PointNet, contact CVAE, texthom, data, records)."""
     clip = text_encoder.build(len(tokenizer.tokens), size["text_width"], size["text_layers"], size["embed_dim"])
@@ -115,11 +111,16 @@ def train_stages(work, size, seed, tokenizer, catalogue, train):
     length_model, records["seq_cvae"] = cvaes.train_length(work, data, size["length_steps"], size["length_batch"], seed)
     pointfeat, contact, records["contact"] = cvaes.train_contact(work, data, size["contact_steps"],
                                                                  size["contact_batch"], seed)
-    texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
-    records["texthom"] = motion.train(work, texthom, data, global_features(pointfeat, data.objects),
-                                      hands_of(handlib.default_hand_path()), size["motion_steps"],
-                                      size["motion_batch"], seed)
+    texthom, records["texthom"] = train_motion(work, size, seed, data, pointfeat)
     return clip, length_model, pointfeat, contact, texthom, data, records
+
+
+def train_motion(work, size, seed, data, pointfeat):
+    """Stage 6, the diffusion transformer: (network, record)."""
+    texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
+    record = motion.train(work, texthom, data, motion.global_features(pointfeat, data.objects),
+                          hands_of(handlib.default_hand_path()), size["motion_steps"], size["motion_batch"], seed)
+    return texthom, record
 
 
 def stages_from_file(path, tokenizer, train):
@@ -162,7 +163,12 @@ def main(argv=None):
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.add_argument("--stages-from", metavar="FILE", help="take the text, length, contact and motion stages from this "
                    "weight file (made by this script) and train the refiner alone")
+    p.add_argument("--retrain-motion", action="store_true", help="with --stages-from: train the motion stage anew "
+                   "too (only text, length and contact come from FILE)")
     args = p.parse_args(argv)
+    if args.retrain_motion and not args.stages_from:
+        raise SystemExit("train_default: --retrain-motion needs --stages-from FILE (without it every stage is "
+                         "trained)")
     if os.path.exists(args.out) and not args.force:
         raise SystemExit(f"train_default: '{args.out}' exists (pass --force to replace it)")
     torch.set_num_threads(args.threads)
@@ -179,13 +185,16 @@ def main(argv=None):
         clip, length_model, pointfeat, contact, texthom, data, records = stages_from_file(args.stages_from, tokenizer,
                                                                                           train)
         origin = dict(records.pop("origin"), file=os.path.basename(args.stages_from))
+        if args.retrain_motion:
+            texthom, records["texthom"] = train_motion(work, size, args.seed, data, pointfeat)
     else:
         clip, length_model, pointfeat, contact, texthom, data, records = train_stages(work, size, args.seed, tokenizer,
                                                                                       catalogue, train)
     hand_path = handlib.default_hand_path()
     refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
-    records["refiner"] = refine.train(work, refiner, texthom.eval(), data, global_features(pointfeat, data.objects),
-                                      hands_of(hand_path), size["refiner_steps"], size["refiner_batch"], args.seed)
+    records["refiner"] = refine.train(work, refiner, texthom.eval(), data,
+                                      motion.global_features(pointfeat, data.objects), hands_of(hand_path),
+                                      size["refiner_steps"], size["refiner_batch"], args.seed)
 
     # Export: the release's checkpoint files, then the converter.
     ckpt = os.path.join(work, "checkpoints")
@@ -210,7 +219,8 @@ def main(argv=None):
         "timings_s": timings, "total_s": round(sum(timings.values()), 1), "this_run_s": round(time.time() - t_start, 1),
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
-        "losses": {"motion": "L_diff (translations x10) + 30 L_dm + L_ro", "refiner":
+        "losses": {"motion": "L_diff (translations x10) + 30 L_dm + L_ro; lr 1e-3, residual branches started at zero",
+                   "refiner":
                    ("L_keep (to the coarse hand, translations x10) + 10 L_vel + L_grasp (finger rot6d to the "
                    "time-warped ground truth; x0.1 off must-hold frames) + 1e4 L_penet (deepest vertex per frame) + "
                    "5 L_contact (3 fingertips nearest the moving object), on DDIM-10 samples"), "contact": "BCE + Dice + 1e-3 KL",
@@ -235,5 +245,20 @@ def main(argv=None):
                        f"training in all, {manifest['this_run_s']:.0f} s in this sitting")
 
 
+# glibc hands freed blocks above its thresholds back to the kernel, so every training
+# step faults its large activations in again, page by page; on this project's 2-core VMs
+# that made motion steps 2.7x slower (8 steps of 51-150 frames: 65 s, 24 s with these).
+# glibc reads them when the process starts, hence the re-run.
+RESIDENT_HEAP = {"MALLOC_MMAP_THRESHOLD_": str(1 << 32), "MALLOC_TRIM_THRESHOLD_": str(1 << 36)}
+
+
+def with_resident_heap():
+    """Run this script again with RESIDENT_HEAP in its environment (once)."""
+    if any(os.environ.get(k) != v for k, v in RESIDENT_HEAP.items()):
+        os.execve(sys.executable, [sys.executable, os.path.abspath(__file__)] + sys.argv[1:],
+                  dict(os.environ, **RESIDENT_HEAP))
+
+
 if __name__ == "__main__":
+    with_resident_heap()
     main()

@@ -11,7 +11,7 @@ and "coarse" (the same runs before the refiner, as --no-refine gives them).
 
 import numpy as np
 
-from . import classifier, physical, text_metrics
+from . import classifier, denoising, physical, text_metrics
 
 __all__ = ["ROWS", "text_row", "classifier_row", "targets", "format_table"]
 
@@ -81,13 +81,17 @@ def format_table(report):
             f"({t['length_error_relative']:.3f} of the true length)", ""]
     columns = [("penetration_mean_mm", "{:.2f}", 10), ("penetration_max_mm", "{:.2f}", 10),
                ("volume_cm3", "{:.3f}", 10), ("contact_ratio", "{:.3f}", 9), ("hand_jerk", "{:.1f}", 10),
-               ("object_jerk", "{:.1f}", 10), ("realism", "{:.3f}", 9)]
+               ("object_jerk", "{:.1f}", 10), ("must_hold_share", "{:.3f}", 10), ("realism", "{:.3f}", 9)]
     out += [f"Physical ({report['items']} items, per frame)",
             f"  {'':14}{'pen mean':>10}{'pen max':>10}{'volume':>10}{'contact':>9}{'hand jerk':>10}{'obj jerk':>10}"
-            f"{'realism':>9}",
-            f"  {'':14}{'mm':>10}{'mm':>10}{'cm3':>10}{'':>9}{'m/s3':>10}{'m/s3':>10}{'':>9}"]
+            f"{'must hold':>10}{'realism':>9}",
+            f"  {'':14}{'mm':>10}{'mm':>10}{'cm3':>10}{'':>9}{'m/s3':>10}{'m/s3':>10}{'share':>10}{'':>9}"]
     p = report["physical"]
     out += [f"  {label:14}" + _cells(p[key], columns) for key, label in ROWS if key in p]
+    if report.get("denoiser"):
+        out += ["", f"Denoiser (x̂0 error on the {report['items']} items' ground truth noised to x_t; "
+                "flat from t = 900 to 0 = x_t ignored)"]
+        out += ["  " + line for line in denoising.format_rows(report["denoiser"])]
     c = report["classifier"]
     columns = [("accuracy_top3", "{:.3f}", 10), ("accuracy_top1", "{:.3f}", 10), ("hand_type_accuracy", "{:.3f}", 10),
                ("fid", "{:.2f}", 9), ("diversity", "{:.2f}", 10), ("multimodality", "{:.2f}", 14)]
@@ -109,6 +113,8 @@ def format_table(report):
             f"has >= {physical.MIN_TIPS} fingertips within 5 mm",
             "    of the surface (ratio over must-hold frames); jerk: |3rd finite difference| at 30 fps, hand joints / "
             "object points",
+            "  must hold share: the share of frames that must hold (in the ground truth, the frames the object is "
+            "carried)",
             f"  realism: share of frames with penetration < {physical.MAX_DEPTH * 1e3:g} mm and, on must-hold frames, "
             "contact",
             "  classifier: GRU on joints relative to the object + object pose, trained on the train split; FID against "

@@ -24,7 +24,8 @@ sys.path.insert(0, HERE)
 
 import random_model  # noqa: E402
 import t2h_gguf  # noqa: E402
-from evaluate import classifier, motion, physical, table, text_metrics  # noqa: E402
+from evaluate import classifier, denoising, motion, physical, table, text_metrics  # noqa: E402
+from reference.diffusion import Schedule  # noqa: E402
 from reference import pipeline  # noqa: E402
 from reference.clip_text import CLIPTextTower  # noqa: E402
 from reference.cvae import LengthCVAE  # noqa: E402
@@ -322,6 +323,52 @@ class ClassifierAndTableTests(unittest.TestCase):
         text = table.format_table(report)
         self.assertIn("ground truth", text)
         self.assertEqual([t["met"] for t in report["targets"]], [True, True])
+
+
+class _Copy(torch.nn.Module):
+    """x̂0 = x_t / √ᾱ_t: a denoiser that reads its input (and nothing else)."""
+
+    def __init__(self, schedule):
+        super().__init__()
+        self.schedule = schedule
+
+    def forward(self, x_l, x_r, x_o, condition, t, c_text, *masks):
+        scale = self.schedule.alpha_bars[t].sqrt()[:, None, None]
+        return x_l / scale, x_r / scale, x_o / scale
+
+
+class _Mean(torch.nn.Module):
+    """x̂0 = a constant motion: a network that ignores x_t."""
+
+    def forward(self, x_l, x_r, x_o, condition, t, c_text, *masks):
+        return torch.zeros_like(x_l), torch.full_like(x_r, 0.1), torch.zeros_like(x_o)
+
+
+class DenoiserTests(unittest.TestCase):
+    def test_errors_by_noise_level(self):
+        """A network that reads x_t gets exact as t falls; one that ignores it stays flat."""
+        gen = torch.Generator().manual_seed(3)
+        b, frames = 4, 30
+        batch = {k: 0.1 * torch.randn(b, frames, n, generator=gen)
+                 for k, n in (("x_lhand", 99), ("x_rhand", 99), ("x_obj", 10))}
+        valid = torch.arange(frames)[None] < torch.tensor([30, 20, 25, 10])[:, None]
+        batch.update(valid=valid, valid_l=valid & torch.tensor([True, False, True, False])[:, None], valid_r=valid,
+                     c_text=torch.zeros(b, 8))
+        schedule = Schedule()
+        copy = denoising.x0_errors(_Copy(schedule), schedule, batch, torch.zeros(b, 4))
+        self.assertEqual([r["t"] for r in copy], list(denoising.NOISE_LEVELS))
+        for r in copy:
+            self.assertAlmostEqual(r["hand_cm"], r["copy_hand_cm"], places=4)
+        errs = [r["hand_cm"] for r in copy]
+        self.assertEqual(errs, sorted(errs))
+        self.assertLess(errs[0], 2.0)         # x_0 is x0 within the first step's noise
+        self.assertGreater(errs[-1], 300.0)   # x_900 is nearly pure noise (std 1 in metres)
+        mean = denoising.x0_errors(_Mean(), schedule, batch, torch.zeros(b, 4))
+        self.assertEqual(len({round(r["object_cm"], 6) for r in mean}), 1)
+        self.assertEqual(len({round(r["hand_rot6d_rms"], 6) for r in mean}), 1)
+        self.assertGreater(mean[0]["hand_cm"], 10.0)
+        lines = denoising.format_rows(mean)
+        self.assertEqual(len(lines), 1 + len(denoising.NOISE_LEVELS))
 
 
 if __name__ == "__main__":

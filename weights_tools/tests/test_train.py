@@ -25,6 +25,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import t2h_gguf  # noqa: E402
 from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
 from reference.refiner import rot6d_to_rotmat  # noqa: E402
+from reference.texthom import TextHOM  # noqa: E402
 from synth import hand as handlib  # noqa: E402
 from train import bpe, kinematics, loop, motion, refine  # noqa: E402
 
@@ -142,6 +143,29 @@ class LossTest(unittest.TestCase):
         pred[1, 0, 0] = 2.0
         w = motion.feature_weights(4, 10.0)
         self.assertAlmostEqual(float(motion.masked_mse(pred, target, mask, w)), 40.0 / (3 * 4), places=5)
+
+
+class MotionInitTest(unittest.TestCase):
+    def test_x_t_reaches_the_heads_at_initialisation(self):
+        """build() starts every layer as LayerNorm of its input: x̂0 moves with x_t far more
+        than under PyTorch's default initialisation (the network it replaced ignored x_t)."""
+        def sensitivity(net):
+            gen = torch.Generator().manual_seed(1)
+            x = [torch.randn(2, 6, n, generator=gen) for n in (99, 99, 10)]
+            cond = (torch.randn(2, 2052, generator=gen), torch.zeros(2, dtype=torch.long),
+                    torch.randn(2, 256, generator=gen))
+            with torch.no_grad():
+                a = net(x[0], x[1], x[2], cond[0], cond[1], cond[2])[1]
+                b = net(x[0], x[1] + 0.1 * torch.randn(2, 6, 99, generator=gen), x[2], cond[0], cond[1], cond[2])[1]
+            return float((a - b).norm() / a.norm())
+        net = motion.build(192, 4, 384, 4, 256)  # the default model's size
+        for layer in net.seqTransEncoder.layers:
+            self.assertEqual(float(layer.self_attn.out_proj.weight.abs().max()), 0.0)
+            self.assertEqual(float(layer.linear2.weight.abs().max()), 0.0)
+        torch.manual_seed(0)
+        default = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=192, ff_size=384, num_layers=4, num_heads=4,
+                          dropout=0.0, clip_dim=256)
+        self.assertGreater(sensitivity(net), 1.5 * sensitivity(default))  # measured 0.060 vs 0.026
 
 
 if __name__ == "__main__":

@@ -21,11 +21,12 @@ from reference.texthom import TextHOM
 
 from . import loop
 
-__all__ = ["object_condition", "build", "train", "noised_prediction", "masked_mse", "feature_weights",
-           "OBJECT_CONVENTION"]
+__all__ = ["object_condition", "global_features", "build", "train", "noised_prediction", "masked_mse",
+           "feature_weights", "OBJECT_CONVENTION"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
+INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
 
 
 def object_condition(global_feat, contact, scale, centroid):
@@ -33,10 +34,32 @@ def object_condition(global_feat, contact, scale, centroid):
     return torch.cat([global_feat, contact, scale[:, None], centroid], 1)
 
 
+def global_features(pointfeat, table):
+    """The PointNet global feature [K, 1024] of every object of a train.data.ObjectTable."""
+    with torch.no_grad():
+        return pointfeat.eval()(table.normalized)[:, 0, :pointfeat.global_dim]
+
+
 def build(d, layers, ffn, heads, clip_dim):
+    """The release's network, initialised to pass each token's x_t straight to the heads.
+
+    With PyTorch's default initialisation every post-LN layer adds attention and FFN
+    outputs as large as its input, and the frame and agent codes (norm ~10) outweigh the
+    x_t embedding (~4): the heads see little of x_t, and a model trained so for 1800 steps
+    ignored it (x̂0 as wrong at t = 0 as at t = 900: one mean motion per prompt, see
+    evaluate/denoising.py). So the residual branches start at zero (each layer starts as
+    LayerNorm of its input) and the input layers INPUT_GAIN x larger; learning the
+    identity at t = 0 on one batch then reached a 8x lower error in 60 steps."""
     torch.manual_seed(0)
-    return TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=d, ff_size=ffn, num_layers=layers, num_heads=heads,
-                   dropout=0.0, clip_dim=clip_dim)
+    net = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=d, ff_size=ffn, num_layers=layers, num_heads=heads,
+                  dropout=0.0, clip_dim=clip_dim)
+    with torch.no_grad():
+        for layer in net.seqTransEncoder.layers:
+            layer.self_attn.out_proj.weight.zero_()
+            layer.linear2.weight.zero_()
+        for embed in (net.init_fc_lhand, net.init_fc_rhand, net.init_fc_obj):
+            embed.fc.weight.mul_(INPUT_GAIN)
+    return net
 
 
 def masked_mse(pred, target, mask, weights):
@@ -87,7 +110,7 @@ def distance_loss(hands, preds, b, sel):
     return dm / max(n_dm, 1), ro / max(n_ro, 1)
 
 
-def train(work, model, data, global_feat, hands, steps, batch, seed, lr=3e-4, translation_weight=10.0, dm_weight=30.0,
+def train(work, model, data, global_feat, hands, steps, batch, seed, lr=1e-3, translation_weight=10.0, dm_weight=30.0,
           points_per_step=256):
     schedule = Schedule()
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)

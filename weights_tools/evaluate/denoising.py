@@ -1,0 +1,67 @@
+"""Does the motion model denoise? Its x̂0 error on held-out motion at several noise levels.
+
+    rows = x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS)
+    rows[0] = {"t": 0, "object_cm": ..., "hand_cm": ..., "hand_rot6d_rms": ..., "copy_hand_cm": ...}
+
+For each t the batch's ground truth x0 is noised to x_t = √ᾱ_t x0 + √(1 − ᾱ_t) ε (one fixed ε
+per t, seed 0) and the model predicts x̂0(x_t, t, condition). Errors are over valid frames:
+translation error |x̂0 − x0| of the object and of the present hands (cm, mean over frames),
+and the RMS error of the hands' rot6d entries. ``copy_hand_cm`` is the error of x_t / √ᾱ_t
+itself, what simply reading the input gives.
+
+A network that denoises gets more exact as t falls (at t = 0, x_t is x0 within a few mm).
+A row that stays flat from t = 900 down to t = 0 means the network ignores x_t and
+predicts one mean motion per condition: every sample is then that mean — an object that
+drifts instead of resting, hands that never leave it, multimodality near 0.
+"""
+
+import torch
+
+from train import motion
+
+__all__ = ["NOISE_LEVELS", "x0_errors", "condition_of", "format_rows"]
+
+NOISE_LEVELS = (0, 10, 100, 300, 900)
+AGENTS = ("x_lhand", "x_rhand", "x_obj")
+
+
+@torch.no_grad()
+def x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS):
+    """One row per t (module docstring); ``batch``: a train.data.MotionData batch,
+    ``condition``: its object condition F (train.motion.object_condition)."""
+    texthom = texthom.eval()
+    valid = {"x_lhand": batch["valid_l"], "x_rhand": batch["valid_r"], "x_obj": batch["valid"]}
+    rows = []
+    for t in ts:
+        tt = torch.full((batch["x_obj"].shape[0],), int(t), dtype=torch.long)
+        gen = torch.Generator().manual_seed(0)
+        xs = [schedule.q_sample(batch[k], tt, torch.randn(batch[k].shape, generator=gen)) for k in AGENTS]
+        preds = dict(zip(AGENTS, texthom(*xs, condition, tt, batch["c_text"], batch["valid_l"], batch["valid_r"],
+                                         batch["valid"])))
+        copies = {k: x / schedule.alpha_bars[int(t)].sqrt() for k, x in zip(AGENTS, xs)}
+
+        def translation_cm(pred, keys):
+            err = torch.cat([(pred[k][..., :3] - batch[k][..., :3]).norm(dim=-1)[valid[k]] for k in keys])
+            return float(err.mean()) * 100
+
+        hands = ("x_lhand", "x_rhand")
+        rot = torch.cat([((preds[k][..., 3:] - batch[k][..., 3:]) ** 2)[valid[k]].flatten() for k in hands])
+        rows.append({"t": int(t), "object_cm": translation_cm(preds, ("x_obj",)),
+                     "hand_cm": translation_cm(preds, hands), "hand_rot6d_rms": float(rot.mean().sqrt()),
+                     "copy_hand_cm": translation_cm(copies, hands)})
+    return rows
+
+
+def format_rows(rows):
+    """The table's "Denoiser" lines."""
+    lines = ["       t   object cm   hands cm   hands rot6d rms   x_t alone: hands cm"]
+    lines += [f"  {r['t']:6d}   {r['object_cm']:9.2f}   {r['hand_cm']:8.2f}   {r['hand_rot6d_rms']:15.4f}   "
+              f"{r['copy_hand_cm']:19.2f}" for r in rows]
+    return lines
+
+
+def condition_of(pointfeat, data, batch):
+    """F of a batch: the PointNet global feature of each item's object, its ground-truth
+    contact map, scale and centroid (as training gives it)."""
+    feats = motion.global_features(pointfeat, data.objects)
+    return motion.object_condition(feats[batch["obj"]], batch["contact"], batch["scale"], batch["centroid"])
