@@ -87,8 +87,10 @@ def main(argv=None):
     items = list(range(min(args.count, len(heldout))))
     t = time.time()
     models = load.load_models(weights)
-    probe = datalib.MotionData(heldout, text_encoder.encode(models.clip, models.tokenizer,
-                                                            [str(s) for s in heldout.a["text"]]))
+    encoded = text_encoder.encode(models.clip, models.tokenizer, [str(heldout.a["text"][i]) for i in items])
+    c_text = encoded.new_zeros(len(heldout), encoded.shape[1])  # only the evaluated items' rows are read
+    c_text[items] = encoded
+    probe = datalib.MotionData(heldout, c_text)
     batch = probe.batch(None, len(items), idx=items)
     denoiser = denoising.x0_errors(models.texthom, models.schedule, batch,
                                    denoising.condition_of(models.pointfeat, probe, batch))
