@@ -23,6 +23,13 @@ function(t2h_unit_test name)
   target_compile_definitions(${name} PRIVATE T2H_FIXTURE_DIR="${T2H_FIXTURES}" T2H_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endfunction()
 
+# t2h_expect_failure(name code regex command...): passes when the command exits with
+# code (a crash never does) and prints a match of regex: a clear, deliberate error.
+function(t2h_expect_failure name code regex)
+  add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} "-DCOMMAND=${ARGN}" -DEXPECT_CODE=${code} "-DEXPECT_REGEX=${regex}"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+endfunction()
+
 t2h_unit_test(test_core unit/test_status_tensor.cpp unit/test_float_codec.cpp unit/test_rotation.cpp unit/test_parallel.cpp)
 add_test(NAME core COMMAND test_core)
 
@@ -76,10 +83,9 @@ if(T2H_PARITY_TESTS)
     --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf -o ${T2H_TRAIN_SMOKE}/refit/refit.t2h.gguf --force)
   set_tests_properties(train_default_smoke_refit PROPERTIES FIXTURES_REQUIRED train_smoke
     PASS_REGULAR_EXPRESSION "refiner: step 3/3.*export: wrote .*refit.t2h.gguf" TIMEOUT 900)
-  add_test(NAME train_default_refit_wrong_vocabulary COMMAND ${CMAKE_COMMAND}
-    "-DCOMMAND=${PY};${TOOLS}/train_default.py;--size;smoke;--work;${T2H_TRAIN_SMOKE}/refit;--stages-from;${T2H_FIXTURES}/demo.t2h.gguf;-o;${T2H_TRAIN_SMOKE}/refit/never.t2h.gguf"
-    -DEXPECT_CODE=1 "-DEXPECT_REGEX=demo.t2h.gguf' has another vocabulary than this run's data gives"
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+  t2h_expect_failure(train_default_refit_wrong_vocabulary 1 "demo.t2h.gguf' has another vocabulary than this run's data gives"
+    ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/refit --stages-from ${T2H_FIXTURES}/demo.t2h.gguf
+    -o ${T2H_TRAIN_SMOKE}/refit/never.t2h.gguf)
   set_tests_properties(train_default_refit_wrong_vocabulary PROPERTIES FIXTURES_REQUIRED "train_smoke;demo_model"
     DEPENDS train_default_smoke_refit)
   # The motion stage and the refiner trained anew on the smoke file's stages 3-5.
@@ -88,10 +94,9 @@ if(T2H_PARITY_TESTS)
     -o ${T2H_TRAIN_SMOKE}/remotion/remotion.t2h.gguf --force)
   set_tests_properties(train_default_smoke_retrain_motion PROPERTIES FIXTURES_REQUIRED train_smoke
     PASS_REGULAR_EXPRESSION "texthom: step 3/3.*refiner: step 3/3.*export: wrote .*remotion.t2h.gguf" TIMEOUT 900)
-  add_test(NAME train_default_retrain_motion_alone COMMAND ${CMAKE_COMMAND}
-    "-DCOMMAND=${PY};${TOOLS}/train_default.py;--size;smoke;--work;${T2H_TRAIN_SMOKE}/remotion;--retrain-motion;-o;${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf"
-    -DEXPECT_CODE=1 "-DEXPECT_REGEX=--retrain-motion needs --stages-from FILE"
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+  t2h_expect_failure(train_default_retrain_motion_alone 1 "--retrain-motion needs --stages-from FILE"
+    ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/remotion --retrain-motion
+    -o ${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf)
   set_tests_properties(train_default_retrain_motion_alone PROPERTIES FIXTURES_REQUIRED train_smoke)
   add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
   add_test(NAME reference_state_dicts COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_reference_state_dicts.py)
@@ -205,12 +210,10 @@ if(T2H_PARITY_TESTS)
     set_tests_properties(cli_generate PROPERTIES FIXTURES_REQUIRED e2e_small FIXTURES_SETUP cli_glb
       PASS_REGULAR_EXPRESSION "length: 40 frames.*wrote .*cli.glb")
     add_test(NAME cli_generate_glb_valid COMMAND ${T2H_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/node/validate_gltf.mjs ${E2E}/cli.glb)
-    add_test(NAME cli_generate_keeps_existing COMMAND ${CMAKE_COMMAND}
-      "-DCOMMAND=$<TARGET_FILE:text2hoi_cli>;generate;x;--weights;${E2E}/model.t2h.gguf;--object;${E2E}/object.obj;--out;${E2E}/cli.glb"
-      -DEXPECT_CODE=1 "-DEXPECT_REGEX=cli.glb' exists: pass --force" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
-    add_test(NAME cli_generate_unknown_object COMMAND ${CMAKE_COMMAND}
-      "-DCOMMAND=$<TARGET_FILE:text2hoi_cli>;generate;x;--weights;${E2E}/model.t2h.gguf;--object;spaceship;--out;${E2E}/never.glb"
-      -DEXPECT_CODE=1 "-DEXPECT_REGEX=unknown object 'spaceship'" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+    t2h_expect_failure(cli_generate_keeps_existing 1 "cli.glb' exists: pass --force"
+      $<TARGET_FILE:text2hoi_cli> generate x --weights ${E2E}/model.t2h.gguf --object ${E2E}/object.obj --out ${E2E}/cli.glb)
+    t2h_expect_failure(cli_generate_unknown_object 1 "unknown object 'spaceship'"
+      $<TARGET_FILE:text2hoi_cli> generate x --weights ${E2E}/model.t2h.gguf --object spaceship --out ${E2E}/never.glb)
     set_tests_properties(cli_generate_glb_valid cli_generate_keeps_existing PROPERTIES FIXTURES_REQUIRED cli_glb)
     set_tests_properties(cli_generate_unknown_object PROPERTIES FIXTURES_REQUIRED e2e_small)
   endif()
@@ -284,9 +287,8 @@ if(T2H_BUILD_EXAMPLES)
   file(WRITE ${T2H_CLI_BAD}/nan.ply "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
     "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n")
   function(t2h_cli_refuses name code regex)
-    add_test(NAME cli_refuses_${name} COMMAND ${CMAKE_COMMAND}
-      "-DCOMMAND=$<TARGET_FILE:text2hoi_cli>;generate;Pick up the mug.;--out;${T2H_CLI_BAD}/never.glb;${ARGN}"
-      -DEXPECT_CODE=${code} "-DEXPECT_REGEX=${regex}" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+    t2h_expect_failure(cli_refuses_${name} ${code} "${regex}"
+      $<TARGET_FILE:text2hoi_cli> generate "Pick up the mug." --out ${T2H_CLI_BAD}/never.glb ${ARGN})
   endfunction()
   t2h_cli_refuses(frames_zero 2 "--frames must be a positive whole number, got '0'" --frames 0)
   t2h_cli_refuses(frames_word 2 "--frames must be a positive whole number, got 'abc'" --frames abc)
@@ -337,9 +339,8 @@ if(T2H_BUILD_EXAMPLES)
   add_test(NAME cli_inspect COMMAND text2hoi_cli inspect ${T2H_FIXTURES}/roundtrip_a.t2h.gguf)
   set_tests_properties(cli_inspect PROPERTIES FIXTURES_REQUIRED roundtrip_a
     PASS_REGULAR_EXPRESSION "t\\.f16 +F16 +\\[2, 3, 4\\]")
-  add_test(NAME cli_inspect_rejects_bad_file COMMAND ${CMAKE_COMMAND}
-    "-DCOMMAND=$<TARGET_FILE:text2hoi_cli>;inspect;${PROJECT_SOURCE_DIR}/CMakeLists.txt" -DEXPECT_CODE=1
-    "-DEXPECT_REGEX=CMakeLists.txt.*not a GGUF weight file" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+  t2h_expect_failure(cli_inspect_rejects_bad_file 1 "CMakeLists.txt.*not a GGUF weight file"
+    $<TARGET_FILE:text2hoi_cli> inspect ${PROJECT_SOURCE_DIR}/CMakeLists.txt)
 endif()
 
 # The WebAssembly build, the npm package and the page (wasm/, web/): the plain build only.
