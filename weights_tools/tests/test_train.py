@@ -144,6 +144,14 @@ class LossTest(unittest.TestCase):
         w = motion.feature_weights(4, 10.0)
         self.assertAlmostEqual(float(motion.masked_mse(pred, target, mask, w)), 40.0 / (3 * 4), places=5)
 
+    def test_velocity_mse_weighs_jitter_not_offsets(self):
+        target = torch.linspace(0, 1, 5)[None, :, None].repeat(1, 1, 2)
+        mask = torch.tensor([[True, True, True, True, False]])
+        ones = torch.ones(2)
+        self.assertAlmostEqual(float(motion.velocity_mse(target + 0.3, target, mask, ones)), 0.0, places=6)
+        jitter = target + 0.1 * torch.tensor([1.0, -1, 1, -1, 50])[None, :, None]  # the padded frame is ignored
+        self.assertAlmostEqual(float(motion.velocity_mse(jitter, target, mask, ones)), 0.04, places=5)
+
 
 class MotionInitTest(unittest.TestCase):
     def test_x_t_reaches_the_heads_at_initialisation(self):
@@ -162,6 +170,11 @@ class MotionInitTest(unittest.TestCase):
         for layer in net.seqTransEncoder.layers:
             self.assertEqual(float(layer.self_attn.out_proj.weight.abs().max()), 0.0)
             self.assertEqual(float(layer.linear2.weight.abs().max()), 0.0)
+        for embed, head in ((net.init_fc_rhand, net.out_fc_rhand), (net.init_fc_obj, net.out_fc_obj)):
+            columns = embed.fc.weight.norm(dim=0)
+            self.assertGreater(float(columns[:3].min()), 0.5 * motion.TRANSLATION_GAIN * float(columns[3:].max()))
+            self.assertEqual(float(head.fc.weight[:3].abs().max() + head.fc.bias[:3].abs().max()), 0.0)
+            self.assertGreater(float(head.fc.weight[3:].abs().max()), 0.0)
         torch.manual_seed(0)
         default = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=192, ff_size=384, num_layers=4, num_heads=4,
                           dropout=0.0, clip_dim=256)

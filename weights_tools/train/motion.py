@@ -1,9 +1,11 @@
 """Stage 4: the motion diffusion transformer (TextHOM), as architecture.md section 12:
 x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
 
-    L = L_diff + w_dm L_dm + L_ro
+    L = L_diff + w_vel L_vel + w_dm L_dm + L_ro
     L_diff  MSE(x0_hat, x0) over present hands and the object, translations weighted
             by w_t (metres are small next to rot6d entries, and matter more to the eye)
+    L_vel   the same on frame-to-frame differences: E[x0 | x_t] minimises it too, but it
+            weighs frame-to-frame error (x̂0 copying x_t's noise: trembling hands) more
     L_dm    MSE of joint-to-object-point distances (21 joints x a random subset of the
             1024 posed points), where the ground-truth distance is below 2 cm
     L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
@@ -22,11 +24,13 @@ from reference.texthom import TextHOM
 from . import loop
 
 __all__ = ["object_condition", "global_features", "build", "train", "noised_prediction", "masked_mse",
-           "feature_weights", "OBJECT_CONVENTION"]
+           "velocity_mse", "feature_weights", "OBJECT_CONVENTION"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
 INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
+TRANSLATION_GAIN = 30.0  # and the translation columns x this again
+VELOCITY_WEIGHT = 2.0  # w_vel
 
 
 def object_condition(global_feat, contact, scale, centroid):
@@ -49,7 +53,11 @@ def build(d, layers, ffn, heads, clip_dim):
     ignored it (x̂0 as wrong at t = 0 as at t = 900: one mean motion per prompt, see
     evaluate/denoising.py). So the residual branches start at zero (each layer starts as
     LayerNorm of its input) and the input layers INPUT_GAIN x larger; learning the
-    identity at t = 0 on one batch then reached a 8x lower error in 60 steps."""
+    identity at t = 0 on one batch then reached a 8x lower error in 60 steps.
+    Translations (metres, std 6-18 cm) were still hardly read: their columns start
+    TRANSLATION_GAIN x larger and their output rows at zero (the default rows start
+    with ~1 m errors to unlearn); learning the identity (t = 0) on the whole training
+    set, the object's translation error after 50 steps fell from 30 cm to 9 cm."""
     torch.manual_seed(0)
     net = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=d, ff_size=ffn, num_layers=layers, num_heads=heads,
                   dropout=0.0, clip_dim=clip_dim)
@@ -59,12 +67,22 @@ def build(d, layers, ffn, heads, clip_dim):
             layer.linear2.weight.zero_()
         for embed in (net.init_fc_lhand, net.init_fc_rhand, net.init_fc_obj):
             embed.fc.weight.mul_(INPUT_GAIN)
+            embed.fc.weight[:, :3] *= TRANSLATION_GAIN
+        for head in (net.out_fc_lhand, net.out_fc_rhand, net.out_fc_obj):
+            head.fc.weight[:3] = 0.0
+            head.fc.bias[:3] = 0.0
     return net
 
 
 def masked_mse(pred, target, mask, weights):
     err = ((pred - target) ** 2) * weights
     return (err * mask[..., None]).sum() / (mask.sum() * pred.shape[-1]).clamp(min=1)
+
+
+def velocity_mse(pred, target, mask, weights):
+    """masked_mse of frame-to-frame differences, over pairs of valid frames."""
+    pair = mask[:, 1:] & mask[:, :-1]
+    return masked_mse(pred[:, 1:] - pred[:, :-1], target[:, 1:] - target[:, :-1], pair, weights)
 
 
 def feature_weights(n, translation_weight):
@@ -110,8 +128,8 @@ def distance_loss(hands, preds, b, sel):
     return dm / max(n_dm, 1), ro / max(n_ro, 1)
 
 
-def train(work, model, data, global_feat, hands, steps, batch, seed, lr=1e-3, translation_weight=10.0, dm_weight=30.0,
-          points_per_step=256):
+def train(work, model, data, global_feat, hands, steps, batch, seed, lr=1e-3, translation_weight=10.0,
+          velocity_weight=VELOCITY_WEIGHT, dm_weight=30.0, points_per_step=256):
     schedule = Schedule()
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
     w_hand, w_obj = feature_weights(99, translation_weight), feature_weights(10, translation_weight)
@@ -119,12 +137,14 @@ def train(work, model, data, global_feat, hands, steps, batch, seed, lr=1e-3, tr
     def step_fn(step, rng, gen):
         b = data.batch(rng, batch)
         preds, _ = noised_prediction(model, schedule, b, global_feat, gen)
-        diff = (masked_mse(preds[0], b["x_lhand"], b["valid_l"], w_hand) +
-                masked_mse(preds[1], b["x_rhand"], b["valid_r"], w_hand) +
-                masked_mse(preds[2], b["x_obj"], b["valid"], w_obj))
+        parts = ((preds[0], b["x_lhand"], b["valid_l"], w_hand), (preds[1], b["x_rhand"], b["valid_r"], w_hand),
+                 (preds[2], b["x_obj"], b["valid"], w_obj))
+        diff = sum(masked_mse(*part) for part in parts)
+        vel = sum(velocity_mse(*part) for part in parts)
         sel = torch.randperm(b["points"].shape[1], generator=gen)[:points_per_step]
         dm, ro = distance_loss(hands, preds, b, sel)
-        return {"loss": diff + dm_weight * dm + ro, "diff": diff, "dm": dm, "ro": ro}
+        return {"loss": diff + velocity_weight * vel + dm_weight * dm + ro, "diff": diff, "vel": vel, "dm": dm,
+                "ro": ro}
 
     warm = max(1, steps // 50)
     return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),

@@ -157,11 +157,6 @@ def surface_terms(hand, x, posed, normals, rot, vertex_idx, holding):
     return (depth.max(-1).values ** 2).mean(), pull
 
 
-def velocity_mse(out, target, mask, weights):
-    pair = mask[:, 1:] & mask[:, :-1]
-    return motion.masked_mse(out[:, 1:] - out[:, :-1], target[:, 1:] - target[:, :-1], pair, weights)
-
-
 HAND_NEAR = 0.05            # L_contact: hands this close to the moving object
 FINGERTIPS = slice(16, 21)  # the 5 tip joints appended after MANO's 16
 
@@ -195,7 +190,7 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
             if not bool(m.any()):
                 continue
             terms["keep"] = terms["keep"] + motion.masked_mse(out, coarse[k], m, w_hand)
-            terms["vel"] = terms["vel"] + velocity_mse(out, coarse[k], m, w_hand)
+            terms["vel"] = terms["vel"] + motion.velocity_mse(out, coarse[k], m, w_hand)
             terms["grasp"] = terms["grasp"] + motion.masked_mse(out, gt[k], grasp_weight * m, w_fingers)
             # The surface terms on a random subset of the frames (their nearest-point search is
             # the costly part of a step).
