@@ -9,7 +9,7 @@ translation error |x̂0 − x0| of the object and of the present hands (cm, mean
 and the RMS error of the hands' rot6d entries. ``copy_hand_cm`` is the error of x_t / √ᾱ_t
 itself, what simply reading the input gives.
 
-A network that denoises gets more exact as t falls (at t = 0, x_t is x0 within a few mm).
+A network that denoises gets more exact as t falls (at t = 0, x_t is x0 within about 1 cm: 0.64 cm per coordinate).
 A row that stays flat from t = 900 down to t = 0 means the network ignores x_t and
 predicts one mean motion per condition: every sample is then that mean — an object that
 drifts instead of resting, hands that never leave it, multimodality near 0.
