@@ -80,7 +80,7 @@ def main(argv=None):
         notes.append("the weight file's hand layer is not the one the data was generated with")
 
     t = time.time()
-    stages = text_metrics.load_text_stages(args.weights)
+    stages = text_metrics.load_text_stages(weights)
     predictions = [text_metrics.predict(stages, str(s), args.seed + i) for i, s in enumerate(heldout.a["text"])]
     timing["text"] = time.time() - t
 

@@ -219,8 +219,7 @@ def main(argv=None):
         "timings_s": timings, "total_s": round(sum(timings.values()), 1), "this_run_s": round(time.time() - t_start, 1),
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
-        "losses": {"motion": ("L_diff (translations x10) + 2 L_vel + 30 L_dm + L_ro; lr 1e-3, residual branches and "
-                              "translation outputs started at zero, translation inputs x30"),
+        "losses": {"motion": motion.RECIPE,
                    "refiner":
                    ("L_keep (to the coarse hand, translations x10) + 10 L_vel + L_grasp (finger rot6d to the "
                    "time-warped ground truth; x0.1 off must-hold frames) + 1e4 L_penet (deepest vertex per frame) + "

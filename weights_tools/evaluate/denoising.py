@@ -1,13 +1,19 @@
 """Does the motion model denoise? Its x̂0 error on held-out motion at several noise levels.
 
     rows = x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS)
-    rows[0] = {"t": 0, "object_cm": ..., "hand_cm": ..., "hand_rot6d_rms": ..., "copy_hand_cm": ...}
+    rows[0] = {"t": 0, "object_cm": ..., "hand_cm": ..., "hand_rot6d_rms": ..., "hand_jitter_mm": ...,
+               "hand_rot6d_jitter": ..., "copy_hand_cm": ...}
 
 For each t the batch's ground truth x0 is noised to x_t = √ᾱ_t x0 + √(1 − ᾱ_t) ε (one fixed ε
 per t, seed 0) and the model predicts x̂0(x_t, t, condition). Errors are over valid frames:
 translation error |x̂0 − x0| of the object and of the present hands (cm, mean over frames),
-and the RMS error of the hands' rot6d entries. ``copy_hand_cm`` is the error of x_t / √ᾱ_t
-itself, what simply reading the input gives.
+and the RMS error of the hands' rot6d entries. The jitter columns are the same for the
+second frame difference of the error, e_{k+1} − 2 e_k + e_{k−1} with e = x̂0 − x0, over
+runs of three valid frames: the part of the error that changes from frame to frame (an
+offset or a slow drift does not count), the hands' translations as a mean norm in mm and
+their rot6d entries as an RMS — an x̂0 that copies x_t's noise trembles (at t = 0 a copy
+gives ~25 mm), a smooth one does not. ``copy_hand_cm`` is the error of x_t / √ᾱ_t itself,
+what simply reading the input gives.
 
 A network that denoises gets more exact as t falls (at t = 0, x_t is x0 within about 1 cm: 0.64 cm per coordinate).
 A row that stays flat from t = 900 down to t = 0 means the network ignores x_t and
@@ -46,17 +52,26 @@ def x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS):
 
         hands = ("x_lhand", "x_rhand")
         rot = torch.cat([((preds[k][..., 3:] - batch[k][..., 3:]) ** 2)[valid[k]].flatten() for k in hands])
+        jitter = torch.cat([_second_difference(preds[k] - batch[k], valid[k]) for k in hands])
         rows.append({"t": int(t), "object_cm": translation_cm(preds, ("x_obj",)),
                      "hand_cm": translation_cm(preds, hands), "hand_rot6d_rms": float(rot.mean().sqrt()),
+                     "hand_jitter_mm": float(jitter[:, :3].norm(dim=-1).mean()) * 1000,
+                     "hand_rot6d_jitter": float((jitter[:, 3:] ** 2).mean().sqrt()),
                      "copy_hand_cm": translation_cm(copies, hands)})
     return rows
 
 
+def _second_difference(err, valid):
+    """[N, F]: e_{k+1} - 2 e_k + e_{k-1} of err [B, L, F] where frames k-1, k, k+1 are valid."""
+    second = err[:, 2:] - 2 * err[:, 1:-1] + err[:, :-2]
+    return second[valid[:, 2:] & valid[:, 1:-1] & valid[:, :-2]]
+
+
 def format_rows(rows):
     """The table's "Denoiser" lines."""
-    lines = ["       t   object cm   hands cm   hands rot6d rms   x_t alone: hands cm"]
+    lines = ["       t   object cm   hands cm   hands rot6d rms   jitter: hands mm   rot6d   x_t alone: hands cm"]
     lines += [f"  {r['t']:6d}   {r['object_cm']:9.2f}   {r['hand_cm']:8.2f}   {r['hand_rot6d_rms']:15.4f}   "
-              f"{r['copy_hand_cm']:19.2f}" for r in rows]
+              f"{r['hand_jitter_mm']:16.2f}   {r['hand_rot6d_jitter']:5.4f}   {r['copy_hand_cm']:19.2f}" for r in rows]
     return lines
 
 

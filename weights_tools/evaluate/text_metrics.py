@@ -1,6 +1,6 @@
 """Text-only metrics (no diffusion): hand type, object lookup and motion length from a prompt.
 
-    stages = load_text_stages("model.t2h.gguf")
+    stages = load_text_stages(t2h_gguf.read("model.t2h.gguf"))
     hand_type, name, frames = predict(stages, "Pick up the mug with your right hand.", seed=7)
     category_of("coffee mug")   # -> "mug"
 
@@ -25,11 +25,11 @@ from synth import objects
 __all__ = ["load_text_stages", "predict", "category_of"]
 
 
-def load_text_stages(path):
-    """Tokenizer, CLIP text tower, length CVAE and object catalogue of a weight file (a
-    namespace that reference.pipeline's text functions accept as their Models), with the
-    catalogue's prompt features ``object_bank`` (L2-normalised, [names, D]; None without one)."""
-    f = t2h_gguf.read(path)
+def load_text_stages(f):
+    """Tokenizer, CLIP text tower, length CVAE and object catalogue of a weight file read by
+    t2h_gguf.read (a namespace that reference.pipeline's text functions accept as their
+    Models), with the catalogue's prompt features ``object_bank`` (L2-normalised, [names, D];
+    None without one)."""
     meta = lambda key: f.value(f"text2hoi.{key}")  # noqa: E731
     stages = types.SimpleNamespace(
         tokenizer=load.tokenizer(f), clip=load.clip_tower(f), seq_cvae=load.length_cvae(f),

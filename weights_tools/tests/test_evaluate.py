@@ -250,7 +250,7 @@ class TextTests(unittest.TestCase):
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "t.t2h.gguf")
             w.write(path)
-            stages = text_metrics.load_text_stages(path)
+            stages = text_metrics.load_text_stages(t2h_gguf.read(path))
         ref = types.SimpleNamespace(tokenizer=stages.tokenizer, clip=clip, token_context=22)
         for k, text in enumerate(["Pick up the mug with your right hand.", "Shake the hammer with both hands."]):
             ht, name, frames = text_metrics.predict(stages, text, seed=k)
@@ -363,10 +363,18 @@ class DenoiserTests(unittest.TestCase):
         self.assertEqual(errs, sorted(errs))
         self.assertLess(errs[0], 2.0)         # x_0 is x0 within the first step's noise
         self.assertGreater(errs[-1], 300.0)   # x_900 is nearly pure noise (std 1 in metres)
+        jitter = [r["hand_jitter_mm"] for r in copy]
+        self.assertEqual(jitter, sorted(jitter))
+        self.assertGreater(jitter[0], 15.0)   # a copy of x_0 trembles with its noise (0.64 cm per coordinate)
+        self.assertLess(jitter[0], 40.0)
         mean = denoising.x0_errors(_Mean(), schedule, batch, torch.zeros(b, 4))
         self.assertEqual(len({round(r["object_cm"], 6) for r in mean}), 1)
         self.assertEqual(len({round(r["hand_rot6d_rms"], 6) for r in mean}), 1)
         self.assertGreater(mean[0]["hand_cm"], 10.0)
+        self.assertEqual(len({round(r["hand_jitter_mm"], 6) for r in mean}), 1)
+        smooth = dict(batch, x_lhand=torch.zeros_like(batch["x_lhand"]), x_rhand=torch.full_like(batch["x_rhand"], 0.1))
+        exact = denoising.x0_errors(_Mean(), schedule, smooth, torch.zeros(b, 4))[0]  # x̂0 = x0
+        self.assertEqual((exact["hand_jitter_mm"], exact["hand_rot6d_jitter"]), (0.0, 0.0))
         lines = denoising.format_rows(mean)
         self.assertEqual(len(lines), 1 + len(denoising.NOISE_LEVELS))
 

@@ -24,13 +24,19 @@ from reference.texthom import TextHOM
 from . import loop
 
 __all__ = ["object_condition", "global_features", "build", "train", "noised_prediction", "masked_mse",
-           "velocity_mse", "feature_weights", "OBJECT_CONVENTION"]
+           "velocity_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
+LR = 1e-3
+TRANSLATION_WEIGHT = 10.0  # w_t
+DM_WEIGHT = 30.0  # w_dm
 INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
 TRANSLATION_GAIN = 30.0  # and the translation columns x this again
 VELOCITY_WEIGHT = 2.0  # w_vel
+RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {DM_WEIGHT:g} L_dm + L_ro; "
+          f"lr {LR:.0e}; residual branches and translation outputs started at zero, inputs x{INPUT_GAIN:g} and "
+          f"translation inputs x{TRANSLATION_GAIN:g} more")  # the manifest's words
 
 
 def object_condition(global_feat, contact, scale, centroid):
@@ -128,8 +134,8 @@ def distance_loss(hands, preds, b, sel):
     return dm / max(n_dm, 1), ro / max(n_ro, 1)
 
 
-def train(work, model, data, global_feat, hands, steps, batch, seed, lr=1e-3, translation_weight=10.0,
-          velocity_weight=VELOCITY_WEIGHT, dm_weight=30.0, points_per_step=256):
+def train(work, model, data, global_feat, hands, steps, batch, seed, lr=LR, translation_weight=TRANSLATION_WEIGHT,
+          velocity_weight=VELOCITY_WEIGHT, dm_weight=DM_WEIGHT, points_per_step=256):
     schedule = Schedule()
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
     w_hand, w_obj = feature_weights(99, translation_weight), feature_weights(10, translation_weight)
