@@ -103,7 +103,7 @@ def write_catalogue(work, train, catalogue):
 
 
 def train_stages(work, size, seed, tokenizer, catalogue, train):
-    """Stages 3-6 trained here: (clip, length CVAE, PointNet, contact CVAE, texthom, data, records)."""
+    """Stages 3-5 trained here: (clip, length CVAE, PointNet, contact CVAE, data, records)."""
     clip = text_encoder.build(len(tokenizer.tokens), size["text_width"], size["text_layers"], size["embed_dim"])
     records = {"text_encoder": text_encoder.train(work, clip, tokenizer, catalogue, size["text_steps"],
                                                   size["text_batch"], seed)}
@@ -111,15 +111,13 @@ def train_stages(work, size, seed, tokenizer, catalogue, train):
     length_model, records["seq_cvae"] = cvaes.train_length(work, data, size["length_steps"], size["length_batch"], seed)
     pointfeat, contact, records["contact"] = cvaes.train_contact(work, data, size["contact_steps"],
                                                                  size["contact_batch"], seed)
-    texthom, records["texthom"] = train_motion(work, size, seed, data, pointfeat)
-    return clip, length_model, pointfeat, contact, texthom, data, records
+    return clip, length_model, pointfeat, contact, data, records
 
 
-def train_motion(work, size, seed, data, pointfeat):
+def train_motion(work, size, seed, data, global_feat, hands):
     """Stage 6, the diffusion transformer: (network, record)."""
     texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
-    record = motion.train(work, texthom, data, motion.global_features(pointfeat, data.objects),
-                          hands_of(handlib.default_hand_path()), size["motion_steps"], size["motion_batch"], seed)
+    record = motion.train(work, texthom, data, global_feat, hands, size["motion_steps"], size["motion_batch"], seed)
     return texthom, record
 
 
@@ -180,20 +178,20 @@ def main(argv=None):
     catalogue = [(catalogue_name(c), c) for c in objects.CATEGORIES]
     vocab, tokenizer = stage_bpe(work, train, catalogue, args.seed)
 
-    origin = None
+    origin, texthom = None, None
     if args.stages_from:
         clip, length_model, pointfeat, contact, texthom, data, records = stages_from_file(args.stages_from, tokenizer,
                                                                                           train)
         origin = dict(records.pop("origin"), file=os.path.basename(args.stages_from))
-        if args.retrain_motion:
-            texthom, records["texthom"] = train_motion(work, size, args.seed, data, pointfeat)
     else:
-        clip, length_model, pointfeat, contact, texthom, data, records = train_stages(work, size, args.seed, tokenizer,
-                                                                                      catalogue, train)
+        clip, length_model, pointfeat, contact, data, records = train_stages(work, size, args.seed, tokenizer,
+                                                                             catalogue, train)
     hand_path = handlib.default_hand_path()
+    global_feat, hands = motion.global_features(pointfeat, data.objects), hands_of(hand_path)
+    if texthom is None or args.retrain_motion:
+        texthom, records["texthom"] = train_motion(work, size, args.seed, data, global_feat, hands)
     refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
-    records["refiner"] = refine.train(work, refiner, texthom.eval(), data,
-                                      motion.global_features(pointfeat, data.objects), hands_of(hand_path),
+    records["refiner"] = refine.train(work, refiner, texthom.eval(), data, global_feat, hands,
                                       size["refiner_steps"], size["refiner_batch"], args.seed)
 
     # Export: the release's checkpoint files, then the converter.
@@ -220,10 +218,7 @@ def main(argv=None):
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "losses": {"motion": motion.RECIPE,
-                   "refiner":
-                   ("L_keep (to the coarse hand, translations x10) + 10 L_vel + L_grasp (finger rot6d to the "
-                   "time-warped ground truth; x0.1 off must-hold frames) + 1e4 L_penet (deepest vertex per frame) + "
-                   "5 L_contact (3 fingertips nearest the moving object), on DDIM-10 samples"), "contact": "BCE + Dice + 1e-3 KL",
+                   "refiner": refine.RECIPE, "contact": "BCE + Dice + 1e-3 KL",
                    "length": "MSE + 1e-3 KL", "text": "hand and object lookup cross-entropy + verb + direction heads"},
     }
     if origin:

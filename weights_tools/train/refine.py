@@ -40,7 +40,7 @@ from evaluate import physical
 
 from . import loop, motion
 
-__all__ = ["build", "train", "refiner_inputs", "sample_coarse", "align_frames", "aligned_hands", "holding_frames"]
+__all__ = ["build", "train", "refiner_inputs", "sample_coarse", "align_frames", "aligned_hands", "holding_frames", "RECIPE"]
 
 
 def build(d, layers, ffn, heads, num_points):
@@ -159,11 +159,21 @@ def surface_terms(hand, x, posed, normals, rot, vertex_idx, holding):
 
 HAND_NEAR = 0.05            # L_contact: hands this close to the moving object
 FINGERTIPS = slice(16, 21)  # the 5 tip joints appended after MANO's 16
+SAMPLE_STEPS = 10           # DDIM steps of the coarse motion it trains on
+FAR_WEIGHT = 0.1            # L_grasp off must-hold frames
+TRANSLATION_WEIGHT = 10.0   # L_keep's
+VELOCITY_WEIGHT = 10.0      # w_vel
+PENET_WEIGHT = 1e4          # w_penet
+CONTACT_WEIGHT = 5.0        # w_contact
+RECIPE = (f"L_keep (to the coarse hand, translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + L_grasp "
+          f"(finger rot6d to the time-warped ground truth; x{FAR_WEIGHT:g} off must-hold frames) + {PENET_WEIGHT:g} "
+          f"L_penet (deepest vertex per frame) + {CONTACT_WEIGHT:g} L_contact (3 fingertips nearest the moving "
+          f"object), on DDIM-{SAMPLE_STEPS} samples")  # the manifest's words
 
 
-def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, lr=4e-4, sample_steps=10, far_weight=0.1,
-          translation_weight=10.0, velocity_weight=10.0, penet_weight=1e4, contact_weight=5.0, vertices_per_step=128,
-          surface_rows=384):
+def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, lr=4e-4, sample_steps=SAMPLE_STEPS,
+          far_weight=FAR_WEIGHT, translation_weight=TRANSLATION_WEIGHT, velocity_weight=VELOCITY_WEIGHT,
+          penet_weight=PENET_WEIGHT, contact_weight=CONTACT_WEIGHT, vertices_per_step=128, surface_rows=384):
     sampler = Schedule().respaced(sample_steps)
     optimizer = torch.optim.AdamW(refiner.parameters(), lr=lr)
     texthom.eval()
