@@ -77,17 +77,23 @@ if(T2H_PARITY_TESTS)
   set_tests_properties(train_smoke_clean PROPERTIES FIXTURES_SETUP train_smoke_clean)
   set_tests_properties(train_default_smoke PROPERTIES FIXTURES_REQUIRED train_smoke_clean FIXTURES_SETUP train_smoke
     PASS_REGULAR_EXPRESSION "export: wrote .*smoke.t2h.gguf" TIMEOUT 900)
-  # The refiner retrained alone on the smoke file's stages 3-6 (--stages-from), and a file
-  # whose vocabulary this run's data does not give (the demo model's CLIP BPE) refused.
+  # The refiner retrained alone on the smoke file's stages 3-6 (--stages-from, which gives the
+  # work folder its vocabulary), a file whose vocabulary is not the work folder's refused, and
+  # a file this script did not make (the demo model) refused in a fresh folder.
   add_test(NAME train_default_smoke_refit COMMAND ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/refit
     --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf -o ${T2H_TRAIN_SMOKE}/refit/refit.t2h.gguf --force)
   set_tests_properties(train_default_smoke_refit PROPERTIES FIXTURES_REQUIRED train_smoke
     PASS_REGULAR_EXPRESSION "refiner: step 3/3.*export: wrote .*refit.t2h.gguf" TIMEOUT 900)
-  t2h_expect_failure(train_default_refit_wrong_vocabulary 1 "demo.t2h.gguf' has another vocabulary than this run's data gives"
-    ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/refit --stages-from ${T2H_FIXTURES}/demo.t2h.gguf
-    -o ${T2H_TRAIN_SMOKE}/refit/never.t2h.gguf)
-  set_tests_properties(train_default_refit_wrong_vocabulary PROPERTIES FIXTURES_REQUIRED "train_smoke;demo_model"
+  t2h_expect_failure(train_default_refit_wrong_vocabulary 1
+    "text2hoi-default.t2h.gguf' has another vocabulary than the work directory's bpe.txt.gz"
+    ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/refit
+    --stages-from ${PROJECT_SOURCE_DIR}/models/text2hoi-default.t2h.gguf -o ${T2H_TRAIN_SMOKE}/refit/never.t2h.gguf)
+  set_tests_properties(train_default_refit_wrong_vocabulary PROPERTIES FIXTURES_REQUIRED train_smoke
     DEPENDS train_default_smoke_refit)
+  t2h_expect_failure(train_default_refit_foreign_file 1 "demo.t2h.gguf' was not made by this script"
+    ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/foreign --stages-from ${T2H_FIXTURES}/demo.t2h.gguf
+    -o ${T2H_TRAIN_SMOKE}/foreign/never.t2h.gguf)
+  set_tests_properties(train_default_refit_foreign_file PROPERTIES FIXTURES_REQUIRED "train_smoke;demo_model")
   # The motion stage and the refiner trained anew on the smoke file's stages 3-5.
   add_test(NAME train_default_smoke_retrain_motion COMMAND ${PY} ${TOOLS}/train_default.py --size smoke
     --work ${T2H_TRAIN_SMOKE}/remotion --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --retrain-motion

@@ -19,7 +19,7 @@ stage is skipped, a running one continues from its last snapshot, to the same re
                (OUT.manifest.json).
 
 --stages-from FILE takes stages 3-6 (text, length, contact, motion) from a weight file this
-script made (the data and vocabulary must come out the same: same seed and size) and
+script made (with its vocabulary; the data must come out of the same seed and size) and
 trains the refiner alone on them; the manifest keeps the file's records of those stages.
 With --retrain-motion the motion stage is trained anew as well.
 
@@ -78,9 +78,13 @@ def stage_data(work, size, seed):
     return dataset.load(os.path.join(out, "train.npz")), dataset.load(os.path.join(out, "heldout.npz"))
 
 
-def stage_bpe(work, train, catalogue, seed):
+def stage_bpe(work, train, catalogue, seed, source=None):
+    """The vocabulary: learned here, or the one of the weight file ``source`` (--stages-from),
+    whose text encoder was trained on it."""
     path = os.path.join(work, "bpe.txt.gz")
-    if not os.path.exists(path):
+    if not os.path.exists(path) and source is not None:
+        bpe.write(path, source.value("tokenizer.ggml.merges"))
+    elif not os.path.exists(path):
         pool = text_encoder.draw_prompts(np.random.default_rng([seed, 7]), 20000, catalogue)
         corpus = [str(t) for t in train.a["text"]] + [p[0] for p in pool] + list(HAND_PROMPTS)
         corpus += [text_encoder.OBJECT_PROMPT.format(name) for name, _ in catalogue]
@@ -121,12 +125,23 @@ def train_motion(work, size, seed, data, global_feat, hands):
     return texthom, record
 
 
-def stages_from_file(path, tokenizer, train):
-    """Stages 3-6 read from a weight file of this script, with its manifest's records of them."""
-    file = t2h_gguf.read(path)
+def read_stages_file(path):
+    """The --stages-from file, read; SystemExit naming what is wrong with it."""
+    try:
+        file = t2h_gguf.read(path)
+    except (OSError, t2h_gguf.FormatError) as e:
+        raise SystemExit(f"train_default: --stages-from '{path}': {e}")
+    if "text2hoi.training.manifest" not in file.metadata:
+        raise SystemExit(f"train_default: '{path}' was not made by this script (it has no text2hoi.training.manifest)")
+    return file
+
+
+def stages_from_file(file, path, tokenizer, train):
+    """Stages 3-6 read from a weight file of this script (read by t2h_gguf.read from ``path``),
+    with its manifest's records of them."""
     if list(file.value("tokenizer.ggml.tokens")) != list(tokenizer.tokens):
-        raise SystemExit(f"train_default: '{path}' has another vocabulary than this run's data gives "
-                         "(made with another --seed or --size?)")
+        raise SystemExit(f"train_default: '{path}' has another vocabulary than the work directory's bpe.txt.gz "
+                         "(a work directory of another run?)")
     models = load.load_models(file)
     old = json.loads(file.value("text2hoi.training.manifest"))
     records = {k: dict(old["stages"][k], taken_from=os.path.basename(path))
@@ -169,6 +184,7 @@ def main(argv=None):
                          "trained)")
     if os.path.exists(args.out) and not args.force:
         raise SystemExit(f"train_default: '{args.out}' exists (pass --force to replace it)")
+    source = read_stages_file(args.stages_from) if args.stages_from else None
     torch.set_num_threads(args.threads)
     size = SIZES[args.size]
     work = args.work
@@ -176,12 +192,12 @@ def main(argv=None):
     t_start = time.time()
     train, heldout = stage_data(work, size, args.seed)
     catalogue = [(catalogue_name(c), c) for c in objects.CATEGORIES]
-    vocab, tokenizer = stage_bpe(work, train, catalogue, args.seed)
+    vocab, tokenizer = stage_bpe(work, train, catalogue, args.seed, source)
 
     origin, texthom = None, None
     if args.stages_from:
-        clip, length_model, pointfeat, contact, texthom, data, records = stages_from_file(args.stages_from, tokenizer,
-                                                                                          train)
+        clip, length_model, pointfeat, contact, texthom, data, records = stages_from_file(source, args.stages_from,
+                                                                                          tokenizer, train)
         origin = dict(records.pop("origin"), file=os.path.basename(args.stages_from))
     else:
         clip, length_model, pointfeat, contact, data, records = train_stages(work, size, args.seed, tokenizer,

@@ -7,7 +7,9 @@ Template 0 is the release's own training form, "{Action} {object} with {left han
 hand|both hands}." (RELEASE_NOTES.md section 10). The others paraphrase: the verb phrase
 (VERB_PHRASES, with base and third-person forms), the article, the hand phrase and the
 sentence frame vary. HELDOUT_TEMPLATES are never used for the training split; held-out
-sequences draw from all templates.
+sequences draw from all templates. Templates 11 and 12 use "can" and "could" as verbs: with
+only the others, the text encoder read the held-out "Can you ...?" as naming the object
+"can" (object lookup 0.904 on the held-out split; 1.000 with them).
 
 "pass" phrases may name the direction ("from the left hand to the right hand"); they then
 need no hand phrase. ``first`` is the hand that starts with the object.
@@ -69,6 +71,8 @@ TEMPLATES = (
     ("Someone {v3} {h}.", "a"),          # 8  held out
     ("Can you {v} {h}?", "the"),         # 9  held out
     ("{H}, {v}.", "the"),                # 10 held out: "With both hands, shake the ball."
+    ("You can {v} {h}.", "the"),         # 11 "can" as a verb, so that it does not name the can
+    ("Could you {v} {h}?", "the"),       # 12 a request as a question
 )
 HELDOUT_TEMPLATES = (8, 9, 10)
 TRAIN_TEMPLATES = tuple(k for k in range(len(TEMPLATES)) if k not in HELDOUT_TEMPLATES)
@@ -102,7 +106,7 @@ def render(template, verb, hand_type, name, phrase, hand_phrase, first="right"):
     other = "left" if first == "right" else "right"
     base, third = (p.format(o=f"{article} {name}", a=first, b=other) for p in phrase)
     h, hs = hand_phrase
-    if not frame.startswith(("{V}", "Using", "Please", "I want", "Can you", "{H}")):
+    if not frame.startswith(("{V}", "Using", "Please", "I want", "Can you", "{H}", "You can", "Could you")):
         h = h.replace("your ", "the ")  # third person: "A person ... with the right hand"
     if "{a}" in phrase[0]:
         h = ""  # the phrase already says which hands

@@ -284,6 +284,12 @@ class TextAndSplitTests(unittest.TestCase):
                     for s in texts:
                         self.assertTrue(s[0].isupper() and s[-1] in ".?" and "mug" in s and "  " not in s, s)
         self.assertEqual(text.render(0, "pick_up", "right", "mug", None, None), "Pick up mug with right hand.")
+        # "can" as a verb in training (the held-out "Can you ...?" read it as the object "can")
+        lift, right = text.VERB_PHRASES["pick_up"][0], text.HAND_PHRASES["right"][0]
+        self.assertEqual(text.render(11, "pick_up", "right", "can", lift, right),
+                         "You can pick up the can with your right hand.")
+        self.assertIn(11, text.TRAIN_TEMPLATES)
+        self.assertNotIn(9, text.TRAIN_TEMPLATES)
 
     def test_splits(self):
         train = [dataset.plan(0, "train", i) for i in range(400)]
