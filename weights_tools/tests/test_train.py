@@ -152,6 +152,16 @@ class LossTest(unittest.TestCase):
         jitter = target + 0.1 * torch.tensor([1.0, -1, 1, -1, 50])[None, :, None]  # the padded frame is ignored
         self.assertAlmostEqual(float(motion.velocity_mse(jitter, target, mask, ones)), 0.04, places=5)
 
+    def test_acceleration_mse_weighs_jitter_not_drift(self):
+        target = torch.linspace(0, 1, 5)[None, :, None].repeat(1, 1, 2) ** 2
+        mask = torch.tensor([[True, True, True, True, False]])
+        ones = torch.ones(2)
+        drift = target + 0.3 * torch.arange(5.0)[None, :, None]  # a constant velocity error
+        self.assertAlmostEqual(float(motion.acceleration_mse(drift, target, mask, ones)), 0.0, places=6)
+        self.assertGreater(float(motion.velocity_mse(drift, target, mask, ones)), 0.05)
+        jitter = target + 0.1 * torch.tensor([1.0, -1, 1, -1, 50])[None, :, None]  # the padded frame is ignored
+        self.assertAlmostEqual(float(motion.acceleration_mse(jitter, target, mask, ones)), 0.16, places=5)
+
 
 class MotionInitTest(unittest.TestCase):
     def test_x_t_reaches_the_heads_at_initialisation(self):

@@ -1,11 +1,13 @@
 """Stage 4: the motion diffusion transformer (TextHOM), as architecture.md section 12:
 x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
 
-    L = L_diff + w_vel L_vel + w_dm L_dm + L_ro
+    L = L_diff + w_vel L_vel + w_acc L_acc + w_dm L_dm + L_ro
     L_diff  MSE(x0_hat, x0) over present hands and the object, translations weighted
             by w_t (metres are small next to rot6d entries, and matter more to the eye)
     L_vel   the same on frame-to-frame differences: E[x0 | x_t] minimises it too, but it
             weighs frame-to-frame error (x̂0 copying x_t's noise: trembling hands) more
+    L_acc   the same on second differences: an x̂0 that passes x_t's high frequencies has
+            its samples tremble (the sampler's chain keeps them, models/QUALITY.md)
     L_dm    MSE of joint-to-object-point distances (21 joints x a random subset of the
             1024 posed points), where the ground-truth distance is below 2 cm
     L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
@@ -24,7 +26,7 @@ from reference.texthom import TextHOM
 from . import loop
 
 __all__ = ["object_condition", "global_features", "build", "train", "noised_prediction", "masked_mse",
-           "velocity_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
+           "velocity_mse", "acceleration_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
@@ -34,7 +36,9 @@ DM_WEIGHT = 30.0  # w_dm
 INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
 TRANSLATION_GAIN = 30.0  # and the translation columns x this again
 VELOCITY_WEIGHT = 2.0  # w_vel
-RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {DM_WEIGHT:g} L_dm + L_ro; "
+ACCELERATION_WEIGHT = 5.0  # w_acc: 50 calmed the motion as much but stopped the object (fine-tuning tests)
+RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {ACCELERATION_WEIGHT:g} L_acc + "
+          f"{DM_WEIGHT:g} L_dm + L_ro; "
           f"lr {LR:.0e}; residual branches and translation outputs started at zero, inputs x{INPUT_GAIN:g} and "
           f"translation inputs x{TRANSLATION_GAIN:g} more")  # the manifest's words
 
@@ -85,10 +89,19 @@ def masked_mse(pred, target, mask, weights):
     return (err * mask[..., None]).sum() / (mask.sum() * pred.shape[-1]).clamp(min=1)
 
 
+def difference_mse(pred, target, mask, weights, order):
+    """masked_mse of the order-th frame differences, over runs of order + 1 valid frames."""
+    for _ in range(order):
+        pred, target, mask = pred[:, 1:] - pred[:, :-1], target[:, 1:] - target[:, :-1], mask[:, 1:] & mask[:, :-1]
+    return masked_mse(pred, target, mask, weights)
+
+
 def velocity_mse(pred, target, mask, weights):
-    """masked_mse of frame-to-frame differences, over pairs of valid frames."""
-    pair = mask[:, 1:] & mask[:, :-1]
-    return masked_mse(pred[:, 1:] - pred[:, :-1], target[:, 1:] - target[:, :-1], pair, weights)
+    return difference_mse(pred, target, mask, weights, 1)
+
+
+def acceleration_mse(pred, target, mask, weights):
+    return difference_mse(pred, target, mask, weights, 2)
 
 
 def feature_weights(n, translation_weight):
@@ -135,7 +148,8 @@ def distance_loss(hands, preds, b, sel):
 
 
 def train(work, model, data, global_feat, hands, steps, batch, seed, lr=LR, translation_weight=TRANSLATION_WEIGHT,
-          velocity_weight=VELOCITY_WEIGHT, dm_weight=DM_WEIGHT, points_per_step=256):
+          velocity_weight=VELOCITY_WEIGHT, acceleration_weight=ACCELERATION_WEIGHT, dm_weight=DM_WEIGHT,
+          points_per_step=256):
     schedule = Schedule()
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
     w_hand, w_obj = feature_weights(99, translation_weight), feature_weights(10, translation_weight)
@@ -147,10 +161,11 @@ def train(work, model, data, global_feat, hands, steps, batch, seed, lr=LR, tran
                  (preds[2], b["x_obj"], b["valid"], w_obj))
         diff = sum(masked_mse(*part) for part in parts)
         vel = sum(velocity_mse(*part) for part in parts)
+        acc = sum(acceleration_mse(*part) for part in parts)
         sel = torch.randperm(b["points"].shape[1], generator=gen)[:points_per_step]
         dm, ro = distance_loss(hands, preds, b, sel)
-        return {"loss": diff + velocity_weight * vel + dm_weight * dm + ro, "diff": diff, "vel": vel, "dm": dm,
-                "ro": ro}
+        return {"loss": diff + velocity_weight * vel + acceleration_weight * acc + dm_weight * dm + ro, "diff": diff,
+                "vel": vel, "acc": acc, "dm": dm, "ro": ro}
 
     warm = max(1, steps // 50)
     return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),
