@@ -93,7 +93,7 @@ if(T2H_PARITY_TESTS)
     --work ${T2H_TRAIN_SMOKE}/remotion --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --retrain-motion
     -o ${T2H_TRAIN_SMOKE}/remotion/remotion.t2h.gguf --force)
   set_tests_properties(train_default_smoke_retrain_motion PROPERTIES FIXTURES_REQUIRED train_smoke
-    PASS_REGULAR_EXPRESSION "texthom: step 3/3.*refiner: step 3/3.*export: wrote .*remotion.t2h.gguf" TIMEOUT 900)
+    PASS_REGULAR_EXPRESSION "texthom: step 3/3.*texthom_calm: step 2/2.*refiner: step 3/3.*export: wrote .*remotion.t2h.gguf" TIMEOUT 900)
   t2h_expect_failure(train_default_retrain_motion_alone 1 "--retrain-motion needs --stages-from FILE"
     ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/remotion --retrain-motion
     -o ${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf)

@@ -10,7 +10,7 @@ stage is skipped, a running one continues from its last snapshot, to the same re
   2. bpe       a byte-level BPE vocabulary learned from the prompts (train/bpe.py)
   3. text      CLIP's text tower architecture on it (train/text_encoder.py)
   4. length    the length CVAE; 5. contact: PointNet + the contact CVAE (train/cvaes.py)
-  6. motion    the diffusion transformer (train/motion.py)
+  6. motion    the diffusion transformer, then its calming phase (train/motion.py)
   7. refiner   the hand refiner on motion sampled by the diffusion model (train/refine.py)
   8. export    the release's checkpoint files -> weights_tools/convert.py (--dataset synth)
                with the open hand, the object catalogue (one mesh per category) and the
@@ -50,16 +50,16 @@ from synth import dataset, hand as handlib, objects  # noqa: E402
 from train import bpe, cvaes, data as datalib, kinematics, loop, motion, refine, text_encoder  # noqa: E402
 
 SIZES = {
-    # Sized for about 100 minutes on 2 cores (text 7, length 1, contact 7, motion 51, refiner 26,
-    # data 5): the diffusion transformer gets most of it.
+    # Sized for about 100 minutes on 2 cores (text 7, length 1, contact 7, motion 51 + 5 calming,
+    # refiner 21, data 3): the diffusion transformer gets most of it.
     "default": dict(count=10000, text_width=256, text_layers=4, embed_dim=256, text_steps=500, text_batch=128,
                     length_steps=3000, length_batch=256, contact_steps=300, contact_batch=16,
                     d=192, layers=4, ffn=384, heads=4, motion_steps=1800, motion_batch=32,
-                    rd=128, rlayers=2, rffn=256, refiner_steps=600, refiner_batch=8),
+                    calm_steps=150, rd=128, rlayers=2, rffn=256, refiner_steps=600, refiner_batch=8),
     "smoke": dict(count=40, text_width=64, text_layers=1, embed_dim=32, text_steps=3, text_batch=8,
                   length_steps=3, length_batch=8, contact_steps=3, contact_batch=2,
                   d=32, layers=1, ffn=64, heads=2, motion_steps=3, motion_batch=4,
-                  rd=32, rlayers=1, rffn=64, refiner_steps=3, refiner_batch=2),
+                  calm_steps=2, rd=32, rlayers=1, rffn=64, refiner_steps=3, refiner_batch=2),
 }
 SHIPPED_SIZE = 3  # the catalogue's mesh of each category: a training size (objects.HELDOUT_SIZES are 2, 5)
 
@@ -115,10 +115,12 @@ def train_stages(work, size, seed, tokenizer, catalogue, train):
 
 
 def train_motion(work, size, seed, data, global_feat, hands):
-    """Stage 6, the diffusion transformer: (network, record)."""
+    """Stage 6, the diffusion transformer, in its two phases: (network, {stage: record})."""
     texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
-    record = motion.train(work, texthom, data, global_feat, hands, size["motion_steps"], size["motion_batch"], seed)
-    return texthom, record
+    records = {stage: motion.train(work, texthom, data, global_feat, hands, size[steps], size["motion_batch"], seed,
+                                   calm=calm)
+               for stage, steps, calm in (("texthom", "motion_steps", False), ("texthom_calm", "calm_steps", True))}
+    return texthom, records
 
 
 def stages_from_file(path, tokenizer, train):
@@ -130,7 +132,7 @@ def stages_from_file(path, tokenizer, train):
     models = load.load_models(file)
     old = json.loads(file.value("text2hoi.training.manifest"))
     records = {k: dict(old["stages"][k], taken_from=os.path.basename(path))
-               for k in ("text_encoder", "seq_cvae", "contact", "texthom")}
+               for k in ("text_encoder", "seq_cvae", "contact", "texthom", "texthom_calm") if k in old["stages"]}
     # Where those stages were trained: the file's own run (and any it was taken from).
     records["origin"] = {k: old[k] for k in ("command", "date", "machine", "stages_from") if k in old}
     data = datalib.MotionData(train, text_encoder.encode(models.clip, tokenizer, [str(t) for t in train.a["text"]]))
@@ -189,7 +191,8 @@ def main(argv=None):
     hand_path = handlib.default_hand_path()
     global_feat, hands = motion.global_features(pointfeat, data.objects), hands_of(hand_path)
     if texthom is None or args.retrain_motion:
-        texthom, records["texthom"] = train_motion(work, size, args.seed, data, global_feat, hands)
+        texthom, motion_records = train_motion(work, size, args.seed, data, global_feat, hands)
+        records.update(motion_records)
     refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
     records["refiner"] = refine.train(work, refiner, texthom.eval(), data, global_feat, hands,
                                       size["refiner_steps"], size["refiner_batch"], args.seed)

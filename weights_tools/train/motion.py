@@ -8,6 +8,11 @@ x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
             weighs frame-to-frame error (x̂0 copying x_t's noise: trembling hands) more
     L_acc   the same on second differences: an x̂0 that passes x_t's high frequencies has
             its samples tremble (the sampler's chain keeps them, models/QUALITY.md)
+
+Two phases: the network learns to denoise without L_acc (w_acc = 0, lr LR on a cosine
+schedule; with L_acc from the start it first learnt a mean motion and was far behind after
+1800 steps), then a short calming phase (stage "texthom_calm") fine-tunes it with w_acc at
+a constant CALM_LR.
     L_dm    MSE of joint-to-object-point distances (21 joints x a random subset of the
             1024 posed points), where the ground-truth distance is below 2 cm
     L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
@@ -36,10 +41,11 @@ DM_WEIGHT = 30.0  # w_dm
 INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
 TRANSLATION_GAIN = 30.0  # and the translation columns x this again
 VELOCITY_WEIGHT = 2.0  # w_vel
-ACCELERATION_WEIGHT = 5.0  # w_acc: 50 calmed the motion as much but stopped the object (fine-tuning tests)
-RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {ACCELERATION_WEIGHT:g} L_acc + "
-          f"{DM_WEIGHT:g} L_dm + L_ro; "
-          f"lr {LR:.0e}; residual branches and translation outputs started at zero, inputs x{INPUT_GAIN:g} and "
+ACCELERATION_WEIGHT = 5.0  # w_acc of the calming phase: 50 calmed as much but stopped the object (fine-tuning tests)
+CALM_LR = 3e-4
+RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {DM_WEIGHT:g} L_dm + L_ro, "
+          f"lr {LR:.0e} cosine; then + {ACCELERATION_WEIGHT:g} L_acc at lr {CALM_LR:.0e} constant (texthom_calm); "
+          f"residual branches and translation outputs started at zero, inputs x{INPUT_GAIN:g} and "
           f"translation inputs x{TRANSLATION_GAIN:g} more")  # the manifest's words
 
 
@@ -147,12 +153,13 @@ def distance_loss(hands, preds, b, sel):
     return dm / max(n_dm, 1), ro / max(n_ro, 1)
 
 
-def train(work, model, data, global_feat, hands, steps, batch, seed, lr=LR, translation_weight=TRANSLATION_WEIGHT,
-          velocity_weight=VELOCITY_WEIGHT, acceleration_weight=ACCELERATION_WEIGHT, dm_weight=DM_WEIGHT,
-          points_per_step=256):
+def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False, points_per_step=256):
+    """One phase (module docstring) of ``steps`` steps: denoising (stage "texthom"), or with
+    ``calm`` the calming fine-tune of the network that phase made (stage "texthom_calm")."""
     schedule = Schedule()
-    optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
-    w_hand, w_obj = feature_weights(99, translation_weight), feature_weights(10, translation_weight)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=CALM_LR if calm else LR, weight_decay=0.0)
+    w_hand, w_obj = feature_weights(99, TRANSLATION_WEIGHT), feature_weights(10, TRANSLATION_WEIGHT)
+    acceleration_weight = ACCELERATION_WEIGHT if calm else 0.0
 
     def step_fn(step, rng, gen):
         b = data.batch(rng, batch)
@@ -164,9 +171,11 @@ def train(work, model, data, global_feat, hands, steps, batch, seed, lr=LR, tran
         acc = sum(acceleration_mse(*part) for part in parts)
         sel = torch.randperm(b["points"].shape[1], generator=gen)[:points_per_step]
         dm, ro = distance_loss(hands, preds, b, sel)
-        return {"loss": diff + velocity_weight * vel + acceleration_weight * acc + dm_weight * dm + ro, "diff": diff,
+        return {"loss": diff + VELOCITY_WEIGHT * vel + acceleration_weight * acc + DM_WEIGHT * dm + ro, "diff": diff,
                 "vel": vel, "acc": acc, "dm": dm, "ro": ro}
 
+    if calm:
+        return loop.run(work, "texthom_calm", model, optimizer, steps, step_fn, seed, log_every=25)
     warm = max(1, steps // 50)
     return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),
                     log_every=25)
