@@ -82,13 +82,15 @@ def stage_bpe(work, train, catalogue, seed, source=None):
     """The vocabulary: learned here, or the one of the weight file ``source`` (--stages-from),
     whose text encoder was trained on it."""
     path = os.path.join(work, "bpe.txt.gz")
-    if not os.path.exists(path) and source is not None:
-        bpe.write(path, source.value("tokenizer.ggml.merges"))
-    elif not os.path.exists(path):
-        pool = text_encoder.draw_prompts(np.random.default_rng([seed, 7]), 20000, catalogue)
-        corpus = [str(t) for t in train.a["text"]] + [p[0] for p in pool] + list(HAND_PROMPTS)
-        corpus += [text_encoder.OBJECT_PROMPT.format(name) for name, _ in catalogue]
-        bpe.write(path, bpe.learn(corpus, max_merges=8000))
+    if not os.path.exists(path):
+        if source is not None:
+            merges = source.value("tokenizer.ggml.merges")
+        else:
+            pool = text_encoder.draw_prompts(np.random.default_rng([seed, 7]), 20000, catalogue)
+            corpus = [str(t) for t in train.a["text"]] + [p[0] for p in pool] + list(HAND_PROMPTS)
+            corpus += [text_encoder.OBJECT_PROMPT.format(name) for name, _ in catalogue]
+            merges = bpe.learn(corpus, max_merges=8000)
+        bpe.write(path, merges)
     tokenizer = ClipTokenizer(*read_bpe_file(path, None))
     loop.log("bpe", f"{len(tokenizer.tokens)} tokens")
     return path, tokenizer

@@ -8,14 +8,14 @@ x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
             weighs frame-to-frame error (x̂0 copying x_t's noise: trembling hands) more
     L_acc   the same on second differences: an x̂0 that passes x_t's high frequencies has
             its samples tremble (the sampler's chain keeps them, models/QUALITY.md)
+    L_dm    MSE of joint-to-object-point distances (21 joints x a random subset of the
+            1024 posed points), where the ground-truth distance is below 2 cm
+    L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
 
 Two phases: the network learns to denoise without L_acc (w_acc = 0, lr LR on a cosine
 schedule; with L_acc from the start it first learnt a mean motion and was far behind after
 1800 steps), then a short calming phase (stage "texthom_calm") fine-tunes it with w_acc at
 a constant CALM_LR.
-    L_dm    MSE of joint-to-object-point distances (21 joints x a random subset of the
-            1024 posed points), where the ground-truth distance is below 2 cm
-    L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
 
 The object condition F = [PointNet global feature | ground-truth contact map | scale |
 centroid] (the sampled contact map replaces the ground truth at inference), the text

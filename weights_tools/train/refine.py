@@ -1,7 +1,7 @@
 """Stage 5: the hand refiner, trained on motion sampled by the frozen diffusion model.
 
 Inputs are what the refiner meets at inference: coarse motion sampled from noise by the
-frozen diffusion model (DDIM, ``sample_steps`` respaced steps, the training example's
+frozen diffusion model (DDIM, SAMPLE_STEPS respaced steps, the training example's
 condition, ground-truth contact map and length), assembled exactly as at inference
 (reference.refiner.assemble_refiner_input: coarse hand, its 21 joints, their attention to
 the nearest posed object point, point norms, contact map).
@@ -20,7 +20,7 @@ frames:
     L_grasp    MSE of the 15 finger rotations (rot6d) to the ground truth's at the frame
                that dynamic time warping of the two object motions matches
                (``align_frames``): the grasp's finger shape; weight 1 on the frames where
-               the sampled object moves, ``far_weight`` elsewhere
+               the sampled object moves, FAR_WEIGHT elsewhere
     L_penet    mean over frames of the squared depth of the deepest refined hand vertex
                (of a random subset) below the object surface: depth = max(0, -(v - p) . n),
                p the nearest posed object point, n its posed outward normal
@@ -171,13 +171,13 @@ RECIPE = (f"L_keep (to the coarse hand, translations x{TRANSLATION_WEIGHT:g}) + 
           f"object), on DDIM-{SAMPLE_STEPS} samples")  # the manifest's words
 
 
-def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, lr=4e-4, sample_steps=SAMPLE_STEPS,
-          far_weight=FAR_WEIGHT, translation_weight=TRANSLATION_WEIGHT, velocity_weight=VELOCITY_WEIGHT,
-          penet_weight=PENET_WEIGHT, contact_weight=CONTACT_WEIGHT, vertices_per_step=128, surface_rows=384):
-    sampler = Schedule().respaced(sample_steps)
+def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, lr=4e-4, vertices_per_step=128,
+          surface_rows=384):
+    """The refiner trained by the losses above (weights: the constants RECIPE is made of)."""
+    sampler = Schedule().respaced(SAMPLE_STEPS)
     optimizer = torch.optim.AdamW(refiner.parameters(), lr=lr)
     texthom.eval()
-    w_hand = motion.feature_weights(99, translation_weight)
+    w_hand = motion.feature_weights(99, TRANSLATION_WEIGHT)
     w_fingers = torch.zeros(99)
     w_fingers[9:] = 1.0
     num_vertices = hands["right"].num_vertices
@@ -191,7 +191,7 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
             rot = rot6d_to_rotmat(coarse[2][..., 3:9])
             gt = aligned_hands(b, coarse[2])
             holding = holding_frames(posed, b["valid"])
-            grasp_weight = far_weight + (1 - far_weight) * holding.float()
+            grasp_weight = FAR_WEIGHT + (1 - FAR_WEIGHT) * holding.float()
         out_l, out_r = refiner(inputs[0], inputs[1], b["valid_l"], b["valid_r"])
         vidx = torch.randperm(num_vertices, generator=gen)[:vertices_per_step]
         terms = dict.fromkeys(("keep", "vel", "grasp", "penet", "contact"), 0.0)
@@ -209,8 +209,8 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
             pen, pull = surface_terms(hands[side], out[m][rows], posed[m][rows], normals[rows], rot[m][rows], vidx,
                                       holding[m][rows])
             terms["penet"], terms["contact"] = terms["penet"] + pen, terms["contact"] + pull
-        loss = (terms["keep"] + velocity_weight * terms["vel"] + terms["grasp"] + penet_weight * terms["penet"] +
-                contact_weight * terms["contact"])
+        loss = (terms["keep"] + VELOCITY_WEIGHT * terms["vel"] + terms["grasp"] + PENET_WEIGHT * terms["penet"] +
+                CONTACT_WEIGHT * terms["contact"])
         return {"loss": loss, **terms}
 
     return loop.run(work, "refiner", refiner, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, steps // 50),
