@@ -161,11 +161,23 @@ def hands_of(hand_path):
     return {side: kinematics.TorchHand(hand_file, side) for side in ("left", "right")}
 
 
+def loaded_blas():
+    """The BLAS library this process runs on. Debian's torch is built against the generic
+    libblas.so.3, which the alternatives system points at OpenBLAS when it is installed, so
+    the build's BLAS_INFO ("generic") does not say which one did the work."""
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "blas" in line.split("/")[-1]}
+    except OSError:
+        paths = set()
+    real = sorted({os.path.realpath(p) for p in paths})
+    return ", ".join(real) if real else "unknown"
+
+
 def machine():
     return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
             "cpus": os.cpu_count(), "torch": torch.__version__, "threads": torch.get_num_threads(),
-            "blas": torch.__config__.show().split("BLAS_INFO=")[-1].split(",")[0] if "BLAS_INFO" in
-            torch.__config__.show() else "unknown"}
+            "blas": loaded_blas()}
 
 
 def main(argv=None):
