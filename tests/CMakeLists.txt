@@ -104,6 +104,11 @@ if(T2H_PARITY_TESTS)
     ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/remotion --retrain-motion
     -o ${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf)
   set_tests_properties(train_default_retrain_motion_alone PROPERTIES FIXTURES_REQUIRED train_smoke)
+  # A work folder is reused only by the run that made it (each stage also checks its own
+  # recipe: test_train.py).
+  t2h_expect_failure(train_default_other_seed 1 "holds 40 sequences of seed 0, this run wants 40 of seed 1: use a new --work folder"
+    ${PY} ${TOOLS}/train_default.py --size smoke --seed 1 --work ${T2H_TRAIN_SMOKE} -o ${T2H_TRAIN_SMOKE}/never.t2h.gguf)
+  set_tests_properties(train_default_other_seed PROPERTIES FIXTURES_REQUIRED train_smoke)
   add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
   add_test(NAME reference_state_dicts COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_reference_state_dicts.py)
   t2h_unit_test(test_ops unit/test_ops.cpp)

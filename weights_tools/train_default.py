@@ -75,7 +75,12 @@ def stage_data(work, size, seed):
     else:
         subprocess.run([sys.executable, os.path.join(TOOLS, "synth", "generate_dataset.py"), "--seed", str(seed),
                         "--count", str(size["count"]), "--out", out], check=True)
-    return dataset.load(os.path.join(out, "train.npz")), dataset.load(os.path.join(out, "heldout.npz"))
+    train, heldout = dataset.load(os.path.join(out, "train.npz")), dataset.load(os.path.join(out, "heldout.npz"))
+    made = (train.meta.get("seed"), len(train) + len(heldout))
+    if made != (seed, size["count"]):
+        raise SystemExit(f"train_default: {out} holds {made[1]} sequences of seed {made[0]}, this run wants "
+                         f"{size['count']} of seed {seed}: use a new --work folder")
+    return train, heldout
 
 
 def stage_bpe(work, train, catalogue, seed, source=None):
@@ -289,4 +294,7 @@ def with_resident_heap():
 
 if __name__ == "__main__":
     with_resident_heap()
-    main()
+    try:
+        main()
+    except loop.StageMismatch as mismatch:
+        raise SystemExit(f"train_default: {mismatch}")

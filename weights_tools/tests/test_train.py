@@ -12,6 +12,7 @@ Run:  /usr/bin/python3 -m unittest weights_tools/tests/test_train.py      (~20 s
 """
 
 import os
+import re
 import sys
 import tempfile
 import unittest
@@ -102,10 +103,10 @@ class AlignFramesTest(unittest.TestCase):
 
 
 class LoopTest(unittest.TestCase):
-    def _train(self, work, interrupt_at=None):
+    def _train(self, work, interrupt_at=None, steps=6, lr=0.1, recipe="toy loss"):
         torch.manual_seed(0)
         model = torch.nn.Linear(4, 2)
-        opt = torch.optim.AdamW(model.parameters(), lr=0.1)
+        opt = torch.optim.AdamW(model.parameters(), lr=lr)
 
         def step_fn(step, rng, gen):
             if step == interrupt_at:
@@ -113,7 +114,8 @@ class LoopTest(unittest.TestCase):
             x = torch.randn(8, 4, generator=gen)
             return {"loss": ((model(x) - x[:, :2] * float(rng.random())) ** 2).mean()}
 
-        return model, loop.run(work, "toy", model, opt, 6, step_fn, seed=5, schedule=loop.cosine(6, 2), log_every=3)
+        return model, loop.run(work, "toy", model, opt, steps, step_fn, seed=5, schedule=loop.cosine(steps, 2),
+                               log_every=3, recipe=recipe)
 
     def test_resume_is_exact(self):
         old = loop.SNAPSHOT_SECONDS
@@ -132,6 +134,39 @@ class LoopTest(unittest.TestCase):
                 self.assertTrue(torch.equal(again.weight, straight.weight))
         finally:
             loop.SNAPSHOT_SECONDS = old
+
+    def test_another_recipe_is_refused(self):
+        with tempfile.TemporaryDirectory() as work:
+            self._train(work)
+            for change, words in (({"steps": 8}, "steps 6 -> 8"), ({"lr": 0.2}, "'lr': 0.1"),
+                                  ({"recipe": "toy loss x2"}, "recipe 'toy loss' -> 'toy loss x2'")):
+                with self.assertRaisesRegex(loop.StageMismatch, f"toy.done.pt was trained by another recipe.*"
+                                                                f"{re.escape(words)}.*delete .*toy\\*.pt"):
+                    self._train(work, **change)
+            self._train(work)  # the same recipe: loaded
+
+    def test_another_recipe_is_refused_on_resume(self):
+        old = loop.SNAPSHOT_SECONDS
+        loop.SNAPSHOT_SECONDS = -1
+        try:
+            with tempfile.TemporaryDirectory() as work:
+                with self.assertRaises(KeyboardInterrupt):
+                    self._train(work, interrupt_at=3)
+                with self.assertRaisesRegex(loop.StageMismatch, "toy.pt was trained by another recipe"):
+                    self._train(work, steps=7)
+                self._train(work)  # the recipe it was started with resumes
+        finally:
+            loop.SNAPSHOT_SECONDS = old
+
+    def test_files_from_before_recipes_are_taken(self):
+        with tempfile.TemporaryDirectory() as work:
+            model, _ = self._train(work)
+            path = os.path.join(work, "state", "toy.done.pt")
+            done = torch.load(path)
+            del done["recipe"]
+            torch.save(done, path)
+            again, _ = self._train(work, steps=8)
+            self.assertTrue(torch.equal(again.weight, model.weight))
 
 
 class LossTest(unittest.TestCase):

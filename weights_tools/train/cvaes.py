@@ -41,7 +41,7 @@ def train_length(work, data, steps, batch, seed, kl_weight=1e-3, lr=1e-3):
         return {"loss": mse + kl_weight * kl, "mse": mse, "kl": kl, "frame_error": frames}
 
     record = loop.run(work, "seq_cvae", model, optimizer, steps, step_fn, seed,
-                      schedule=loop.cosine(steps))
+                      schedule=loop.cosine(steps), recipe=f"MSE + {kl_weight:g} KL, batch {batch}")
     return model, record
 
 
@@ -76,6 +76,6 @@ def train_contact(work, data, steps, batch, seed, points_per_step=256, kl_weight
         acc = ((p.detach() > 0.5).float() == y).float().mean()
         return {"loss": bce + dice + kl_weight * kl, "bce": bce, "dice": dice, "kl": kl, "accuracy": acc}
 
-    record = loop.run(work, "contact", model, optimizer, steps, step_fn, seed,
-                      schedule=loop.cosine(steps), log_every=20)
+    record = loop.run(work, "contact", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps),
+                      log_every=20, recipe=f"BCE + Dice + {kl_weight:g} KL, batch {batch}, {points_per_step} points")
     return pointfeat, contact, record

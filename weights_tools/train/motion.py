@@ -43,10 +43,11 @@ TRANSLATION_GAIN = 30.0  # and the translation columns x this again
 VELOCITY_WEIGHT = 2.0  # w_vel
 ACCELERATION_WEIGHT = 9.0  # w_acc of the calming phase: 5 left the hands trembling, 15 mostly stopped the object (QUALITY.md)
 CALM_LR = 3e-4
-RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {DM_WEIGHT:g} L_dm + L_ro, "
-          f"lr {LR:.0e} cosine; then + {ACCELERATION_WEIGHT:g} L_acc at lr {CALM_LR:.0e} constant (texthom_calm); "
-          f"residual branches and translation outputs started at zero, inputs x{INPUT_GAIN:g} and "
-          f"translation inputs x{TRANSLATION_GAIN:g} more")  # the manifest's words
+DENOISE_RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {DM_WEIGHT:g} L_dm + "
+                  f"L_ro, lr {LR:.0e} cosine; residual branches and translation outputs started at zero, inputs "
+                  f"x{INPUT_GAIN:g} and translation inputs x{TRANSLATION_GAIN:g} more")
+CALM_RECIPE = f"+ {ACCELERATION_WEIGHT:g} L_acc at lr {CALM_LR:.0e} constant (texthom_calm)"
+RECIPE = f"{DENOISE_RECIPE}; then {CALM_RECIPE}"  # the manifest's words
 
 
 def object_condition(global_feat, contact, scale, centroid):
@@ -175,7 +176,8 @@ def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False,
                 "vel": vel, "acc": acc, "dm": dm, "ro": ro}
 
     if calm:
-        return loop.run(work, "texthom_calm", model, optimizer, steps, step_fn, seed, log_every=25)
+        return loop.run(work, "texthom_calm", model, optimizer, steps, step_fn, seed, log_every=25,
+                        recipe=f"{DENOISE_RECIPE} {CALM_RECIPE}, batch {batch}")
     warm = max(1, steps // 50)
     return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),
-                    log_every=25)
+                    log_every=25, recipe=f"{DENOISE_RECIPE}, batch {batch}")

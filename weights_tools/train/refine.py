@@ -214,4 +214,4 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
         return {"loss": loss, **terms}
 
     return loop.run(work, "refiner", refiner, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, steps // 50),
-                    log_every=25)
+                    log_every=25, recipe=f"{RECIPE}, batch {batch}")

@@ -120,5 +120,5 @@ def train(work, clip, tokenizer, catalogue, steps, batch, seed, lr=5e-4):
 
     warm = max(1, steps // 20)
     record = loop.run(work, "text_encoder", model, optimizer, steps, step_fn, seed,
-                      schedule=loop.cosine(steps, warm), log_every=25)
+                      schedule=loop.cosine(steps, warm), log_every=25, recipe=f"batch {batch}")
     return record
