@@ -41,7 +41,7 @@ DM_WEIGHT = 30.0  # w_dm
 INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
 TRANSLATION_GAIN = 30.0  # and the translation columns x this again
 VELOCITY_WEIGHT = 2.0  # w_vel
-ACCELERATION_WEIGHT = 9.0  # w_acc of the calming phase: 5 left the hands trembling, 15 mostly stopped the object (QUALITY.md)
+ACCELERATION_WEIGHT = 5.0  # w_acc of the calming phase (the shipped file's); 9 stopped the object in a whole run (QUALITY.md)
 CALM_LR = 3e-4
 DENOISE_RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {DM_WEIGHT:g} L_dm + "
                   f"L_ro, lr {LR:.0e} cosine; residual branches and translation outputs started at zero, inputs "
