@@ -16,6 +16,7 @@ import re
 import sys
 import tempfile
 import unittest
+from unittest import mock
 
 import numpy as np
 import torch
@@ -117,23 +118,19 @@ class LoopTest(unittest.TestCase):
         return model, loop.run(work, "toy", model, opt, steps, step_fn, seed=5, schedule=loop.cosine(steps, 2),
                                log_every=3, recipe=recipe)
 
+    @mock.patch.object(loop, "SNAPSHOT_SECONDS", -1)  # a snapshot after every step
     def test_resume_is_exact(self):
-        old = loop.SNAPSHOT_SECONDS
-        loop.SNAPSHOT_SECONDS = -1  # a snapshot after every step
-        try:
-            with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
-                straight, record = self._train(a)
-                with self.assertRaises(KeyboardInterrupt):
-                    self._train(b, interrupt_at=4)
-                self.assertTrue(os.path.exists(os.path.join(b, "state", "toy.pt")))
-                resumed, _ = self._train(b)
-                for p, q in zip(straight.parameters(), resumed.parameters()):
-                    self.assertTrue(torch.equal(p, q))
-                self.assertEqual(record["steps"], 6)
-                again, _ = self._train(b)  # finished: loaded, not trained again
-                self.assertTrue(torch.equal(again.weight, straight.weight))
-        finally:
-            loop.SNAPSHOT_SECONDS = old
+        with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+            straight, record = self._train(a)
+            with self.assertRaises(KeyboardInterrupt):
+                self._train(b, interrupt_at=4)
+            self.assertTrue(os.path.exists(os.path.join(b, "state", "toy.pt")))
+            resumed, _ = self._train(b)
+            for p, q in zip(straight.parameters(), resumed.parameters()):
+                self.assertTrue(torch.equal(p, q))
+            self.assertEqual(record["steps"], 6)
+            again, _ = self._train(b)  # finished: loaded, not trained again
+            self.assertTrue(torch.equal(again.weight, straight.weight))
 
     def test_another_recipe_is_refused(self):
         with tempfile.TemporaryDirectory() as work:
@@ -145,18 +142,14 @@ class LoopTest(unittest.TestCase):
                     self._train(work, **change)
             self._train(work)  # the same recipe: loaded
 
+    @mock.patch.object(loop, "SNAPSHOT_SECONDS", -1)
     def test_another_recipe_is_refused_on_resume(self):
-        old = loop.SNAPSHOT_SECONDS
-        loop.SNAPSHOT_SECONDS = -1
-        try:
-            with tempfile.TemporaryDirectory() as work:
-                with self.assertRaises(KeyboardInterrupt):
-                    self._train(work, interrupt_at=3)
-                with self.assertRaisesRegex(loop.StageMismatch, "toy.pt was trained by another recipe"):
-                    self._train(work, steps=7)
-                self._train(work)  # the recipe it was started with resumes
-        finally:
-            loop.SNAPSHOT_SECONDS = old
+        with tempfile.TemporaryDirectory() as work:
+            with self.assertRaises(KeyboardInterrupt):
+                self._train(work, interrupt_at=3)
+            with self.assertRaisesRegex(loop.StageMismatch, "toy.pt was trained by another recipe"):
+                self._train(work, steps=7)
+            self._train(work)  # the recipe it was started with resumes
 
     def test_files_from_before_recipes_are_taken(self):
         with tempfile.TemporaryDirectory() as work:
