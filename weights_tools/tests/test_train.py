@@ -190,6 +190,19 @@ class LossTest(unittest.TestCase):
         jitter = target + 0.1 * torch.tensor([1.0, -1, 1, -1, 50])[None, :, None]  # the padded frame is ignored
         self.assertAlmostEqual(float(motion.acceleration_mse(jitter, target, mask, ones)), 0.16, places=5)
 
+    def test_path_mse_weighs_where_the_object_went_not_where_it_started(self):
+        target = torch.zeros(1, 4, 10)
+        target[0, :, 2] = torch.tensor([0.0, 0.05, 0.1, 9.0])  # lifted 10 cm; the padded frame is ignored
+        mask = torch.tensor([[True, True, True, False]])
+        shifted = target.clone()
+        shifted[..., :3] += 0.2
+        self.assertAlmostEqual(float(motion.path_mse(shifted, target, mask)), 0.0, places=6)
+        still = torch.zeros(1, 4, 10)  # left on the table
+        self.assertAlmostEqual(float(motion.path_mse(still, target, mask)), (0.05 ** 2 + 0.1 ** 2) / 9, places=6)
+        turned = target.clone()
+        turned[..., 3:] = 1.0  # rotation and articulation are L_diff's
+        self.assertEqual(float(motion.path_mse(turned, target, mask)), 0.0)
+
 
 class MotionInitTest(unittest.TestCase):
     def test_x_t_reaches_the_heads_at_initialisation(self):

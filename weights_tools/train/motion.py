@@ -1,13 +1,17 @@
 """Stage 4: the motion diffusion transformer (TextHOM), as architecture.md section 12:
 x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
 
-    L = L_diff + w_vel L_vel + w_acc L_acc + w_dm L_dm + L_ro
+    L = L_diff + w_vel L_vel + w_acc L_acc + w_path L_path + w_dm L_dm + L_ro
     L_diff  MSE(x0_hat, x0) over present hands and the object, translations weighted
             by w_t (metres are small next to rot6d entries, and matter more to the eye)
     L_vel   the same on frame-to-frame differences: E[x0 | x_t] minimises it too, but it
             weighs frame-to-frame error (x̂0 copying x_t's noise: trembling hands) more
     L_acc   the same on second differences: an x̂0 that passes x_t's high frequencies has
             its samples tremble (the sampler's chain keeps them, models/QUALITY.md)
+    L_path  MSE of the object's way from its first frame (translation minus the first
+            frame's): in L_diff a carried object's few centimetres weigh little next to
+            99 hand features, and whole runs came out with objects that moved on 8 % of
+            the frames (36 % in the data) or sat still when the prompt lifts them
     L_dm    MSE of joint-to-object-point distances (21 joints x a random subset of the
             1024 posed points), where the ground-truth distance is below 2 cm
     L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
@@ -31,7 +35,7 @@ from reference.texthom import TextHOM
 from . import loop
 
 __all__ = ["object_condition", "global_features", "build", "train", "noised_prediction", "masked_mse",
-           "velocity_mse", "acceleration_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
+           "velocity_mse", "acceleration_mse", "path_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
@@ -42,8 +46,10 @@ INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
 TRANSLATION_GAIN = 30.0  # and the translation columns x this again
 VELOCITY_WEIGHT = 2.0  # w_vel
 ACCELERATION_WEIGHT = 5.0  # w_acc of the calming phase (the shipped file's); 9 stopped the object in a whole run (QUALITY.md)
+PATH_WEIGHT = 30.0  # w_path: an object left where it starts costs 0.41 on the training set (L_diff ends near 0.1)
 CALM_LR = 3e-4
-DENOISE_RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + {DM_WEIGHT:g} L_dm + "
+DENOISE_RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + "
+                  f"{PATH_WEIGHT:g} L_path (object translation from its first frame) + {DM_WEIGHT:g} L_dm + "
                   f"L_ro, lr {LR:.0e} cosine; residual branches and translation outputs started at zero, inputs "
                   f"x{INPUT_GAIN:g} and translation inputs x{TRANSLATION_GAIN:g} more")
 CALM_RECIPE = f"+ {ACCELERATION_WEIGHT:g} L_acc at lr {CALM_LR:.0e} constant (texthom_calm)"
@@ -111,6 +117,13 @@ def acceleration_mse(pred, target, mask, weights):
     return difference_mse(pred, target, mask, weights, 2)
 
 
+def path_mse(pred_obj, target_obj, mask):
+    """masked_mse of the object's translation relative to its first frame (where it went)."""
+    def way(x):
+        return x[..., :3] - x[:, :1, :3]
+    return masked_mse(way(pred_obj), way(target_obj), mask, torch.ones(3))
+
+
 def feature_weights(n, translation_weight):
     w = torch.ones(n)
     w[:3] = translation_weight
@@ -170,10 +183,11 @@ def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False,
         diff = sum(masked_mse(*part) for part in parts)
         vel = sum(velocity_mse(*part) for part in parts)
         acc = sum(acceleration_mse(*part) for part in parts)
+        path = path_mse(preds[2], b["x_obj"], b["valid"])
         sel = torch.randperm(b["points"].shape[1], generator=gen)[:points_per_step]
         dm, ro = distance_loss(hands, preds, b, sel)
-        return {"loss": diff + VELOCITY_WEIGHT * vel + acceleration_weight * acc + DM_WEIGHT * dm + ro, "diff": diff,
-                "vel": vel, "acc": acc, "dm": dm, "ro": ro}
+        loss = diff + VELOCITY_WEIGHT * vel + acceleration_weight * acc + PATH_WEIGHT * path + DM_WEIGHT * dm + ro
+        return {"loss": loss, "diff": diff, "vel": vel, "acc": acc, "path": path, "dm": dm, "ro": ro}
 
     if calm:
         return loop.run(work, "texthom_calm", model, optimizer, steps, step_fn, seed, log_every=25,
