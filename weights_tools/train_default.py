@@ -50,8 +50,8 @@ from synth import dataset, hand as handlib, objects  # noqa: E402
 from train import bpe, cvaes, data as datalib, kinematics, loop, motion, refine, text_encoder  # noqa: E402
 
 SIZES = {
-    # Sized for about 100 minutes on 2 cores (text 7, length 1, contact 7, motion 51 + 5 calming,
-    # refiner 21, data 3): the diffusion transformer gets most of it.
+    # Sized for 70-90 minutes on 2 cores (18 December: data 3, text 3, length 0.3, contact 3,
+    # motion 40 + 3.5 calming, refiner 16): the diffusion transformer gets most of it.
     "default": dict(count=10000, text_width=256, text_layers=4, embed_dim=256, text_steps=500, text_batch=128,
                     length_steps=3000, length_batch=256, contact_steps=300, contact_batch=16,
                     d=192, layers=4, ffn=384, heads=4, motion_steps=1800, motion_batch=32,

@@ -46,9 +46,9 @@ INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
 TRANSLATION_GAIN = 30.0  # and the translation columns x this again
 VELOCITY_WEIGHT = 2.0  # w_vel
 ACCELERATION_WEIGHT = 5.0  # w_acc of the calming phase (the shipped file's); 9 stopped the object in a whole run (QUALITY.md)
-# w_path: an object left where it starts costs 0.41 on the training set (L_diff ends near 0.1). At 30 a whole run
-# moved the object on 67 % of the frames (36 % in the data; 19 % without L_path): QUALITY.md
-PATH_WEIGHT = 30.0
+# w_path: an object left where it starts costs 0.41 on the training set (L_diff ends near 0.1). Whole runs moved
+# the object on 19 % of the frames without L_path, 67 % at 30 and 44 % at 10 (36 % in the data): QUALITY.md
+PATH_WEIGHT = 10.0
 CALM_LR = 3e-4
 DENOISE_RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + "
                   f"{PATH_WEIGHT:g} L_path (object translation from its first frame) + {DM_WEIGHT:g} L_dm + "
