@@ -50,12 +50,12 @@ from synth import dataset, hand as handlib, objects  # noqa: E402
 from train import bpe, cvaes, data as datalib, kinematics, loop, motion, refine, text_encoder  # noqa: E402
 
 SIZES = {
-    # Sized for 70-90 minutes on 2 cores (18 December: data 3, text 3, length 0.3, contact 3,
-    # motion 40 + 3.5 calming, refiner 16): the diffusion transformer gets most of it.
+    # Sized for 70-90 minutes on 2 cores (18-20 December: data 3, text 3, length 0.3, contact 3,
+    # motion 40 + 3.5 calming, refiner 18): the diffusion transformer gets most of it.
     "default": dict(count=10000, text_width=256, text_layers=4, embed_dim=256, text_steps=500, text_batch=128,
                     length_steps=3000, length_batch=256, contact_steps=300, contact_batch=16,
                     d=192, layers=4, ffn=384, heads=4, motion_steps=1800, motion_batch=32,
-                    calm_steps=150, rd=128, rlayers=2, rffn=256, refiner_steps=600, refiner_batch=8),
+                    calm_steps=150, rd=128, rlayers=2, rffn=256, refiner_steps=1200, refiner_batch=8),
     "smoke": dict(count=40, text_width=64, text_layers=1, embed_dim=32, text_steps=3, text_batch=8,
                   length_steps=3, length_batch=8, contact_steps=3, contact_batch=2,
                   d=32, layers=1, ffn=64, heads=2, motion_steps=3, motion_batch=4,

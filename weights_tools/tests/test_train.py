@@ -6,7 +6,8 @@ reads back through the reference tokenizer; the training hand layer equals synth
 weights as an uninterrupted run (bit for bit); the losses of each stage are finite on a
 tiny batch and the motion losses vanish for a perfect prediction; the refiner's must-hold
 frames are those where the object moves faster than 3 cm/s; time warping matches equal
-object motions frame by frame and a later motion at the same heights.
+object motions frame by frame and a later motion at the same heights; the refiner's
+initialisation standardises the hand's input features and starts from the coarse hand.
 
 Run:  /usr/bin/python3 -m unittest weights_tools/tests/test_train.py      (~20 s)
 """
@@ -230,6 +231,32 @@ class MotionInitTest(unittest.TestCase):
         default = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=192, ff_size=384, num_layers=4, num_heads=4,
                           dropout=0.0, clip_dim=256)
         self.assertGreater(sensitivity(net), 1.5 * sensitivity(default))  # measured 0.060 vs 0.026
+
+
+class RefinerInitTest(unittest.TestCase):
+    def test_hand_inputs_are_standardised_and_the_rest_kept(self):
+        """standardize_hand_inputs: a hand feature one std above its mean moves the embedding
+        by INPUT_GAIN x its default column, the mean hand maps to the default bias, the
+        object's features keep their columns; refinement starts as the coarse hand."""
+        net = refine.build(16, 1, 32, 2, num_points=8)
+        hand = refine.HAND_FEATURES
+        gen = torch.Generator().manual_seed(3)
+        scale = 10.0 ** (-3 * torch.rand(hand + 16, generator=gen))   # mm to m spreads, as the real inputs
+        x = [torch.randn(2, 7, hand + 16, generator=gen) * scale + 0.3 for _ in range(2)]
+        masks = (torch.tensor([[True] * 7, [True] * 4 + [False] * 3]), torch.ones(2, 7, dtype=torch.bool))
+        before = [(e.fc.weight.clone(), e.fc.bias.clone()) for e in (net.init_fc_lhand, net.init_fc_rhand)]
+        refine.standardize_hand_inputs(net, x, masks)
+        for embed, (w0, b0), xs, m in zip((net.init_fc_lhand, net.init_fc_rhand), before, x, masks):
+            feats = xs[m][:, :hand]
+            std = feats.std(0).clamp(min=refine.SIGMA_FLOOR)
+            w = embed.fc.weight
+            torch.testing.assert_close(w[:, :hand] * std, refine.INPUT_GAIN * w0[:, :hand])
+            torch.testing.assert_close(w[:, :hand] @ feats.mean(0) + embed.fc.bias, b0, atol=1e-5, rtol=1e-5)
+            self.assertTrue(torch.equal(w[:, hand:], w0[:, hand:]))
+        for layer in net.seqTransEncoder.layers:
+            self.assertEqual(float(layer.linear2.weight.abs().max()), 0.0)
+        out = net(x[0], x[1], *masks)
+        self.assertTrue(torch.equal(out[1], x[1][..., :99]))
 
 
 if __name__ == "__main__":

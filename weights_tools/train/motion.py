@@ -34,8 +34,9 @@ from reference.texthom import TextHOM
 
 from . import loop
 
-__all__ = ["object_condition", "global_features", "build", "train", "noised_prediction", "masked_mse",
-           "velocity_mse", "acceleration_mse", "path_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
+__all__ = ["object_condition", "global_features", "build", "zero_residual_branches", "train", "noised_prediction",
+           "masked_mse", "velocity_mse", "acceleration_mse", "path_mse", "feature_weights", "OBJECT_CONVENTION",
+           "RECIPE"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
@@ -86,10 +87,8 @@ def build(d, layers, ffn, heads, clip_dim):
     torch.manual_seed(0)
     net = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=d, ff_size=ffn, num_layers=layers, num_heads=heads,
                   dropout=0.0, clip_dim=clip_dim)
+    zero_residual_branches(net.seqTransEncoder)
     with torch.no_grad():
-        for layer in net.seqTransEncoder.layers:
-            layer.self_attn.out_proj.weight.zero_()
-            layer.linear2.weight.zero_()
         for embed in (net.init_fc_lhand, net.init_fc_rhand, net.init_fc_obj):
             embed.fc.weight.mul_(INPUT_GAIN)
             embed.fc.weight[:, :3] *= TRANSLATION_GAIN
@@ -97,6 +96,15 @@ def build(d, layers, ffn, heads, clip_dim):
             head.fc.weight[:3] = 0.0
             head.fc.bias[:3] = 0.0
     return net
+
+
+def zero_residual_branches(encoder):
+    """Each post-LN layer of ``encoder`` starts as LayerNorm of its input (attention and
+    FFN outputs zero), so that the input embedding reaches the heads (build)."""
+    with torch.no_grad():
+        for layer in encoder.layers:
+            layer.self_attn.out_proj.weight.zero_()
+            layer.linear2.weight.zero_()
 
 
 def masked_mse(pred, target, mask, weights):

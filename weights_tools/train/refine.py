@@ -2,7 +2,8 @@
 
 Inputs are what the refiner meets at inference: coarse motion sampled from noise by the
 frozen diffusion model (DDIM, SAMPLE_STEPS respaced steps, the training example's
-condition, ground-truth contact map and length), assembled exactly as at inference
+condition, ground-truth contact map and length; each sampled batch serves SAMPLE_REUSE
+steps, sampling being most of a step's cost), assembled exactly as at inference
 (reference.refiner.assemble_refiner_input: coarse hand, its 21 joints, their attention to
 the nearest posed object point, point norms, contact map).
 
@@ -25,9 +26,20 @@ frames:
                (of a random subset) below the object surface: depth = max(0, -(v - p) . n),
                p the nearest posed object point, n its posed outward normal
     L_contact  on frames where the sampled object moves (a point faster than 3 cm/s:
-               the evaluation's must-hold frames) and the hand is within 5 cm of it, the
-               mean distance of its 3 fingertips nearest the object to the object
+               the evaluation's must-hold frames) and the coarse hand is within 5 cm of
+               it, the mean distance of the refined hand's 3 fingertips nearest the object
+               to the object (gated on the coarse hand: a refined hand cannot escape it by
+               moving away)
 The object pose stays the coarse one (the refiner changes hands only).
+
+Initialisation (build, then standardize_hand_inputs): the hand's own input features (coarse
+vector, joints, per-joint attention to the nearest object point) are metres and their
+squares, whose useful variation is millimetres: with PyTorch's default input layer they
+reached the network far below the frame codes, and a refiner trained so could not see how
+deep a hand was: on the held-out frames where the object moves, the coarse hand was inside
+it on 84 %, and that refiner moved it 1 cm or further away on 72 %. So these input columns
+are standardised on one batch of sampled motion (x INPUT_GAIN), and the residual branches
+start at zero as the motion model's (motion.zero_residual_branches).
 """
 
 import numpy as np
@@ -40,7 +52,8 @@ from evaluate import physical
 
 from . import loop, motion
 
-__all__ = ["build", "train", "refiner_inputs", "sample_coarse", "align_frames", "aligned_hands", "holding_frames", "RECIPE"]
+__all__ = ["build", "standardize_hand_inputs", "train", "refiner_inputs", "sample_coarse", "align_frames",
+           "aligned_hands", "holding_frames", "RECIPE"]
 
 
 def build(d, layers, ffn, heads, num_points):
@@ -50,7 +63,22 @@ def build(d, layers, ffn, heads, num_points):
     # Output offsets start at zero: training starts from "keep the coarse hand".
     for p in (*net.out_fc_lhand.parameters(), *net.out_fc_rhand.parameters()):
         torch.nn.init.zeros_(p)
+    motion.zero_residual_branches(net.seqTransEncoder)
     return net
+
+
+def standardize_hand_inputs(net, inputs, masks):
+    """Scale the input layers' columns of the hand features (the first HAND_FEATURES) so
+    that each reaches the network with std INPUT_GAIN and mean 0 over the valid frames of
+    ``inputs`` (left, right) [B, L, F] (``masks`` (left, right) [B, L])."""
+    with torch.no_grad():
+        for embed, x, m in zip((net.init_fc_lhand, net.init_fc_rhand), inputs, masks):
+            if not bool(m.any()):
+                continue
+            feats = x[m][:, :HAND_FEATURES]
+            weight = embed.fc.weight[:, :HAND_FEATURES]
+            weight *= INPUT_GAIN / feats.std(0).clamp(min=SIGMA_FLOOR)
+            embed.fc.bias -= weight @ feats.mean(0)
 
 
 def refiner_inputs(hands, coarse, posed, contact, valid_l, valid_r, rows=128):
@@ -138,37 +166,48 @@ def nearest_points(a, points, rows=64):
         return torch.cat(out)
 
 
-def surface_terms(hand, x, posed, normals, rot, vertex_idx, holding):
-    """(mean over frames of the squared deepest penetration, mean over the frames marked
-    holding of the distance of the 3 fingertips nearest the object) for hand vectors
-    x [M, 99] against posed points [M, N, 3]."""
-    def gather(table, idx):
-        return torch.gather(table, 1, idx[..., None].expand(-1, -1, 3))
+def _gather(table, idx):
+    return torch.gather(table, 1, idx[..., None].expand(-1, -1, 3))
 
+
+def joint_distances(hand, x, posed):
+    """[M, 21] distance of each joint of hand vectors x [M, 99] to its nearest posed point."""
+    joints = hand.joints(x)
+    return (joints - _gather(posed, nearest_points(joints, posed))).norm(dim=-1)
+
+
+def surface_terms(hand, x, posed, normals, rot, vertex_idx, pull_frames):
+    """(mean over frames of the squared deepest penetration, mean over the frames marked
+    ``pull_frames`` of the distance of the 3 fingertips nearest the object) for hand vectors
+    x [M, 99] against posed points [M, N, 3]."""
     verts = hand.vertices(x, vertex_idx)                      # [M, V', 3]
     nearest = nearest_points(verts, posed)
-    depth = torch.relu(-((verts - gather(posed, nearest)) * gather(normals @ rot.transpose(-1, -2), nearest)).sum(-1))
-    joints = hand.joints(x)                                   # [M, 21, 3]
-    dj = (joints - gather(posed, nearest_points(joints, posed))).norm(dim=-1)
-    with torch.no_grad():
-        holding = holding & (dj.min(-1).values < HAND_NEAR)
-    tips = dj[:, FINGERTIPS].topk(3, dim=-1, largest=False).values.mean(-1)
-    pull = (tips * holding).sum() / holding.sum().clamp(min=1)
+    depth = torch.relu(-((verts - _gather(posed, nearest)) * _gather(normals @ rot.transpose(-1, -2), nearest)).sum(-1))
+    tips = joint_distances(hand, x, posed)[:, FINGERTIPS].topk(3, dim=-1, largest=False).values.mean(-1)
+    pull = (tips * pull_frames).sum() / pull_frames.sum().clamp(min=1)
     return (depth.max(-1).values ** 2).mean(), pull
 
 
-HAND_NEAR = 0.05            # L_contact: hands this close to the moving object
+HAND_NEAR = 0.05            # L_contact: coarse hands this close to the moving object
+HAND_FEATURES = 99 + 63 + 63  # the input's coarse hand, joints and attention (standardised at init)
+INPUT_GAIN = 3.0            # their std at init
+SIGMA_FLOOR = 1e-3          # features that hardly vary are not blown up
+CODE_STD = 0.5 ** 0.5       # std of a sinusoid table's entries (the frame codes added to the embedding)
 FINGERTIPS = slice(16, 21)  # the 5 tip joints appended after MANO's 16
+INIT_BATCH = 32             # sequences standardize_hand_inputs measures
 SAMPLE_STEPS = 10           # DDIM steps of the coarse motion it trains on
+SAMPLE_REUSE = 2            # training steps per sampled batch
 FAR_WEIGHT = 0.1            # L_grasp off must-hold frames
 TRANSLATION_WEIGHT = 10.0   # L_keep's
 VELOCITY_WEIGHT = 10.0      # w_vel
 PENET_WEIGHT = 1e4          # w_penet
 CONTACT_WEIGHT = 5.0        # w_contact
-RECIPE = (f"L_keep (to the coarse hand, translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + L_grasp "
-          f"(finger rot6d to the time-warped ground truth; x{FAR_WEIGHT:g} off must-hold frames) + {PENET_WEIGHT:g} "
-          f"L_penet (deepest vertex per frame) + {CONTACT_WEIGHT:g} L_contact (3 fingertips nearest the moving "
-          f"object), on DDIM-{SAMPLE_STEPS} samples")  # the manifest's words
+# The manifest's words:
+RECIPE = (f"hand inputs standardised (x{INPUT_GAIN:g}) at init, residual branches zero; L_keep (to the coarse "
+          f"hand, translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + L_grasp (finger rot6d to the "
+          f"time-warped ground truth; x{FAR_WEIGHT:g} off must-hold frames) + {PENET_WEIGHT:g} L_penet (deepest vertex "
+          f"per frame) + {CONTACT_WEIGHT:g} L_contact (3 fingertips nearest the moving object, coarse hand within "
+          f"{HAND_NEAR * 100:g} cm), on DDIM-{SAMPLE_STEPS} samples, each batch {SAMPLE_REUSE} steps")
 
 
 def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, lr=4e-4, vertices_per_step=128,
@@ -182,16 +221,39 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
     w_fingers[9:] = 1.0
     num_vertices = hands["right"].num_vertices
 
+    def sampled_inputs(b, gen):
+        coarse = sample_coarse(texthom, sampler, b, global_feat, gen)
+        posed = transform_object_points(coarse[2], b["points"], motion.OBJECT_CONVENTION, b["top"])  # [B, L, N, 3]
+        return coarse, posed, refiner_inputs(hands, coarse, posed, b["contact"], b["valid_l"], b["valid_r"])
+
+    with torch.no_grad():  # a resumed run's snapshot replaces this initialisation
+        rng, gen = loop.step_generators(seed, "refiner_init", 0)
+        b = data.batch(rng, INIT_BATCH)
+        inputs = sampled_inputs(b, gen)[2]
+        standardize_hand_inputs(refiner, inputs, (b["valid_l"], b["valid_r"]))
+        embed = torch.cat([e(x[m]) for e, x, m in zip((refiner.init_fc_lhand, refiner.init_fc_rhand), inputs,
+                                                      (b["valid_l"], b["valid_r"]))])
+        loop.log("refiner", f"hand inputs standardised on {len(embed)} frames: input embedding std "
+                            f"{float(embed.std(0).mean()):.3g} per feature (frame codes {CODE_STD:.3g})")
+
+    cache = {}
+
+    def sampled_batch(group):
+        """The sampled batch of steps group * SAMPLE_REUSE to (group + 1) * SAMPLE_REUSE - 1,
+        drawn by its own generators (a resumed run draws it again, the same)."""
+        if group not in cache:
+            cache.clear()
+            rng, gen = loop.step_generators(seed, "refiner_sample", group)
+            b = data.batch(rng, batch)
+            with torch.no_grad():
+                coarse, posed, inputs = sampled_inputs(b, gen)
+                holding = holding_frames(posed, b["valid"])
+                cache[group] = (b, coarse, posed, inputs, rot6d_to_rotmat(coarse[2][..., 3:9]),
+                                aligned_hands(b, coarse[2]), holding, FAR_WEIGHT + (1 - FAR_WEIGHT) * holding.float())
+        return cache[group]
+
     def step_fn(step, rng, gen):
-        b = data.batch(rng, batch)
-        with torch.no_grad():
-            coarse = sample_coarse(texthom, sampler, b, global_feat, gen)
-            posed = transform_object_points(coarse[2], b["points"], motion.OBJECT_CONVENTION, b["top"])  # [B, L, N, 3]
-            inputs = refiner_inputs(hands, coarse, posed, b["contact"], b["valid_l"], b["valid_r"])
-            rot = rot6d_to_rotmat(coarse[2][..., 3:9])
-            gt = aligned_hands(b, coarse[2])
-            holding = holding_frames(posed, b["valid"])
-            grasp_weight = FAR_WEIGHT + (1 - FAR_WEIGHT) * holding.float()
+        b, coarse, posed, inputs, rot, gt, holding, grasp_weight = sampled_batch(step // SAMPLE_REUSE)
         out_l, out_r = refiner(inputs[0], inputs[1], b["valid_l"], b["valid_r"])
         vidx = torch.randperm(num_vertices, generator=gen)[:vertices_per_step]
         terms = dict.fromkeys(("keep", "vel", "grasp", "penet", "contact"), 0.0)
@@ -203,11 +265,13 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
             terms["vel"] = terms["vel"] + motion.velocity_mse(out, coarse[k], m, w_hand)
             terms["grasp"] = terms["grasp"] + motion.masked_mse(out, gt[k], grasp_weight * m, w_fingers)
             # The surface terms on a random subset of the frames (their nearest-point search is
-            # the costly part of a step).
+            # costly).
             rows = torch.randperm(int(m.sum()), generator=gen)[:surface_rows]
             normals = b["normals"][m.nonzero()[:, 0]]
+            with torch.no_grad():
+                near = joint_distances(hands[side], coarse[k][m][rows], posed[m][rows]).min(-1).values < HAND_NEAR
             pen, pull = surface_terms(hands[side], out[m][rows], posed[m][rows], normals[rows], rot[m][rows], vidx,
-                                      holding[m][rows])
+                                      holding[m][rows] & near)
             terms["penet"], terms["contact"] = terms["penet"] + pen, terms["contact"] + pull
         loss = (terms["keep"] + VELOCITY_WEIGHT * terms["vel"] + terms["grasp"] + PENET_WEIGHT * terms["penet"] +
                 CONTACT_WEIGHT * terms["contact"])
