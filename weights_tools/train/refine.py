@@ -42,6 +42,8 @@ are standardised on one batch of sampled motion (x INPUT_GAIN), and the residual
 start at zero as the motion model's (motion.zero_residual_branches).
 """
 
+import functools
+
 import numpy as np
 import torch
 
@@ -70,7 +72,8 @@ def build(d, layers, ffn, heads, num_points):
 def standardize_hand_inputs(net, inputs, masks):
     """Scale the input layers' columns of the hand features (the first HAND_FEATURES) so
     that each reaches the network with std INPUT_GAIN and mean 0 over the valid frames of
-    ``inputs`` (left, right) [B, L, F] (``masks`` (left, right) [B, L])."""
+    ``inputs`` (left, right) [B, L, F] (``masks`` (left, right) [B, L]); a hand without
+    valid frames there keeps its default columns."""
     with torch.no_grad():
         for embed, x, m in zip((net.init_fc_lhand, net.init_fc_rhand), inputs, masks):
             if not bool(m.any()):
@@ -192,7 +195,6 @@ HAND_NEAR = 0.05            # L_contact: coarse hands this close to the moving o
 HAND_FEATURES = 99 + 63 + 63  # the input's coarse hand, joints and attention (standardised at init)
 INPUT_GAIN = 3.0            # their std at init
 SIGMA_FLOOR = 1e-3          # features that hardly vary are not blown up
-CODE_STD = 0.5 ** 0.5       # std of a sinusoid table's entries (the frame codes added to the embedding)
 FINGERTIPS = slice(16, 21)  # the 5 tip joints appended after MANO's 16
 INIT_BATCH = 32             # sequences standardize_hand_inputs measures
 SAMPLE_STEPS = 10           # DDIM steps of the coarse motion it trains on
@@ -233,24 +235,22 @@ def train(work, refiner, texthom, data, global_feat, hands, steps, batch, seed, 
         standardize_hand_inputs(refiner, inputs, (b["valid_l"], b["valid_r"]))
         embed = torch.cat([e(x[m]) for e, x, m in zip((refiner.init_fc_lhand, refiner.init_fc_rhand), inputs,
                                                       (b["valid_l"], b["valid_r"]))])
+        codes = refiner.sequence_pos_encoder.rows(slice(0, b["valid"].shape[1]))  # the frame codes added to it
         loop.log("refiner", f"hand inputs standardised on {len(embed)} frames: input embedding std "
-                            f"{float(embed.std(0).mean()):.3g} per feature (frame codes {CODE_STD:.3g})")
+                            f"{float(embed.std(0).mean()):.3g} per feature (frame codes rms "
+                            f"{float(codes.pow(2).mean().sqrt()):.3g})")
 
-    cache = {}
-
+    @functools.lru_cache(maxsize=1)
     def sampled_batch(group):
         """The sampled batch of steps group * SAMPLE_REUSE to (group + 1) * SAMPLE_REUSE - 1,
         drawn by its own generators (a resumed run draws it again, the same)."""
-        if group not in cache:
-            cache.clear()
-            rng, gen = loop.step_generators(seed, "refiner_sample", group)
-            b = data.batch(rng, batch)
-            with torch.no_grad():
-                coarse, posed, inputs = sampled_inputs(b, gen)
-                holding = holding_frames(posed, b["valid"])
-                cache[group] = (b, coarse, posed, inputs, rot6d_to_rotmat(coarse[2][..., 3:9]),
-                                aligned_hands(b, coarse[2]), holding, FAR_WEIGHT + (1 - FAR_WEIGHT) * holding.float())
-        return cache[group]
+        rng, gen = loop.step_generators(seed, "refiner_sample", group)
+        b = data.batch(rng, batch)
+        with torch.no_grad():
+            coarse, posed, inputs = sampled_inputs(b, gen)
+            holding = holding_frames(posed, b["valid"])
+            return (b, coarse, posed, inputs, rot6d_to_rotmat(coarse[2][..., 3:9]), aligned_hands(b, coarse[2]),
+                    holding, FAR_WEIGHT + (1 - FAR_WEIGHT) * holding.float())
 
     def step_fn(step, rng, gen):
         b, coarse, posed, inputs, rot, gt, holding, grasp_weight = sampled_batch(step // SAMPLE_REUSE)
