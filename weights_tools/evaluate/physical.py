@@ -21,6 +21,11 @@ negative inside; at the model's frame rate, 30 frames a second):
   (5 mm, inside included) of the surface; the contact ratio counts must-hold frames only.
 * realistic: penetration < 5 mm and, on a must-hold frame, in contact. Realism = the
   share of realistic frames.
+* where realism is lost (``summarize``'s "lost", shares of all frames, summing to
+  1 - realism): "deep" frames (penetration >= 5 mm), then the other unrealistic frames (must
+  hold, no contact) by the gap of the nearest hand vertex to the surface: "inside" (< 0),
+  "touching" (< TOUCH), "near" (< NEAR_GAP), "far"; and "slow": must-hold frames whose
+  object moves slower than SLOW_HOLD (a creeping object rather than a carried one).
 * jerk: third finite difference of positions times fps^3, |d3x/dt3| in m/s3, averaged over
   the 21 joints of each present hand (hand jerk) or the object's 1024 points (object jerk).
 """
@@ -30,12 +35,15 @@ import numpy as np
 from synth import grasp, objects, quality
 
 __all__ = ["VOXEL", "HOLD_SPEED", "MAX_DEPTH", "MIN_TIPS", "posed_points", "must_hold", "jerk", "mesh_interior",
-           "intersection_volume", "frame_realism", "sequence_frames", "summarize"]
+           "object_speed", "intersection_volume", "frame_realism", "sequence_frames", "realism_lost",
+           "summarize"]
 
 VOXEL = 0.002       # m, the intersection volume's grid
 HOLD_SPEED = 0.03   # m/s, an object point faster than this needs a holding hand
 MAX_DEPTH = 0.005   # m, deeper penetration makes a frame unrealistic
 MIN_TIPS = 3        # fingertips within grasp.TOUCH that make a hold
+NEAR_GAP = 0.01     # m, "near" in the realism-lost breakdown (hand_object_sdf is exact within 1 cm)
+SLOW_HOLD = 2 * HOLD_SPEED  # m/s, "slow" there
 
 
 def posed_points(seq, points, top):
@@ -48,12 +56,16 @@ def posed_points(seq, points, top):
     return np.einsum("lij,lnj->lni", seq.obj_rot, p) + seq.obj_t[:, None]
 
 
-def must_hold(posed, fps):
-    """[L] bool: the fastest object point moves faster than HOLD_SPEED (central differences)."""
+def object_speed(posed, fps):
+    """[L] speed (m/s) of the fastest object point, by central differences (0 for one frame)."""
     if len(posed) < 2:
-        return np.zeros(len(posed), dtype=bool)
-    speed = np.linalg.norm(np.gradient(posed, axis=0), axis=-1).max(-1) * fps
-    return speed > HOLD_SPEED
+        return np.zeros(len(posed))
+    return np.linalg.norm(np.gradient(posed, axis=0), axis=-1).max(-1) * fps
+
+
+def must_hold(posed, fps):
+    """[L] bool: the fastest object point moves faster than HOLD_SPEED."""
+    return object_speed(posed, fps) > HOLD_SPEED
 
 
 def jerk(positions, fps):
@@ -113,15 +125,19 @@ def frame_realism(depth, tips, hold):
 def sequence_frames(seq, obj, hands, points, top, fps=30, spacing=VOXEL):
     """Per-frame arrays of one sequence (module docstring): penetration (m), volume (m3),
     tips (most fingertips of one hand in touch), must_hold, realistic, and the jerk
-    samples [L - 3] of the hands (mean over present hands) and of the object."""
+    samples [L - 3] of the hands (mean over present hands) and of the object; gap (m, signed
+    distance of the nearest hand vertex to the surface) and object_speed (m/s) for the
+    realism-lost breakdown."""
     length = seq.length
     depth = np.zeros(length)
+    gap = np.full(length, np.inf)
     volume = np.zeros(length)
     tips = np.zeros(length, dtype=np.int64)
     hand_jerk = []
     for side in seq.rot:
         sdf = quality.hand_object_sdf(seq, obj, hands, side)
         depth = np.maximum(depth, np.maximum(-sdf, 0).max(1))
+        gap = np.minimum(gap, sdf.min(1))
         tips = np.maximum(tips, (sdf[:, hands[side].tips] < grasp.TOUCH).sum(1))
         verts, joints = hands[side].forward(seq.rot[side], seq.wrist[side])
         for f in np.flatnonzero(sdf.min(1) < 0):
@@ -129,10 +145,22 @@ def sequence_frames(seq, obj, hands, points, top, fps=30, spacing=VOXEL):
                                              float(seq.angle[f]), spacing)
         hand_jerk.append(jerk(joints, fps))
     posed = posed_points(seq, points, top)
-    hold = must_hold(posed, fps)
+    speed = object_speed(posed, fps)
+    hold = speed > HOLD_SPEED
     return {"penetration": depth, "volume": volume, "tips": tips, "must_hold": hold, "contact": tips >= MIN_TIPS,
             "realistic": frame_realism(depth, tips, hold), "hand_jerk": np.mean(hand_jerk, 0),
-            "object_jerk": jerk(posed, fps)}
+            "object_jerk": jerk(posed, fps), "gap": gap, "object_speed": speed}
+
+
+def realism_lost(cat):
+    """The realism-lost breakdown (module docstring) of frame-pooled ``sequence_frames`` arrays."""
+    deep = cat["penetration"] >= MAX_DEPTH
+    gap, ungripped = cat["gap"], ~cat["realistic"] & ~deep
+    bins = {"inside": gap < 0, "touching": (gap >= 0) & (gap < grasp.TOUCH),
+            "near": (gap >= grasp.TOUCH) & (gap < NEAR_GAP), "far": gap >= NEAR_GAP}
+    lost = {"deep": deep} | {k: ungripped & b for k, b in bins.items()}
+    lost["slow"] = cat["must_hold"] & (cat["object_speed"] < SLOW_HOLD)
+    return {k: float(v.mean()) if len(v) else float("nan") for k, v in lost.items()}
 
 
 def summarize(frames):
@@ -148,4 +176,4 @@ def summarize(frames):
             "volume_cm3": mean(cat["volume"]) * 1e6,
             "must_hold_share": mean(hold), "contact_ratio": mean(cat["contact"][hold]),
             "hand_jerk": mean(cat["hand_jerk"]), "object_jerk": mean(cat["object_jerk"]),
-            "realism": mean(cat["realistic"])}
+            "realism": mean(cat["realistic"]), "lost": realism_lost(cat)}

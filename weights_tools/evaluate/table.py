@@ -88,6 +88,14 @@ def format_table(report):
             f"  {'':14}{'mm':>10}{'mm':>10}{'cm3':>10}{'':>9}{'m/s3':>10}{'m/s3':>10}{'share':>10}{'':>9}"]
     p = report["physical"]
     out += [f"  {label:14}" + _cells(p[key], columns) for key, label in ROWS if key in p]
+    lost = [(label, p[key]["lost"]) for key, label in ROWS if key in p and "lost" in p[key]]
+    if lost:
+        columns = [(k, "{:.3f}", 10) for k in ("deep", "inside", "touching", "near", "far", "slow")]
+        out += ["", "Where realism is lost (shares of all frames; deep + the four no-grip columns = 1 - realism)",
+                f"  {'':14}{'deep':>10}   {'must hold, no grip; nearest hand vertex':<37}{'slow hold':>10}",
+                f"  {'':14}{'>= 5 mm':>10}{'inside':>10}{'< 5 mm':>10}{'< 1 cm':>10}{'farther':>10}"
+                f"{f'< {physical.SLOW_HOLD * 100:g} cm/s':>10}"]
+        out += [f"  {label:14}" + _cells(row, columns) for label, row in lost]
     if report.get("denoiser"):
         out += ["", f"Denoiser (x̂0 error on the {report['items']} items' ground truth noised to x_t; "
                 "flat from t = 900 to 0 = x_t ignored)"]

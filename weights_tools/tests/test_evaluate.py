@@ -137,6 +137,29 @@ class PhysicalTests(unittest.TestCase):
         self.assertGreaterEqual(f["tips"].min(), 1)
         self.assertFalse(f["contact"].any())
 
+    def _moving(self, depth, speed):
+        """_seq(depth) with the object alone sliding along its own x axis at ``speed`` m/s
+        (the hand stays over its top)."""
+        seq = self._seq(depth)
+        seq.obj_t = seq.obj_t + np.arange(seq.length)[:, None] * (speed / 30) * self.pose[0][:, 0]
+        return seq
+
+    def test_where_realism_is_lost(self):
+        def lost(seq):
+            f = physical.sequence_frames(seq, self.box, self.hands, *self._points())
+            row = physical.summarize([f])
+            self.assertAlmostEqual(sum(v for k, v in row["lost"].items() if k != "slow"), 1 - row["realism"])
+            return row["lost"]
+        self.assertEqual(lost(self._seq(0.010)), {"deep": 1.0, "inside": 0.0, "touching": 0.0, "near": 0.0,
+                                                  "far": 0.0, "slow": 0.0})  # at rest, 1 cm inside
+        # 7 mm over the sliding box's top: must hold, no grip, the hand near; 4 cm/s is slow.
+        self.assertEqual(lost(self._moving(-0.007, 0.04)), {"deep": 0.0, "inside": 0.0, "touching": 0.0,
+                                                            "near": 1.0, "far": 0.0, "slow": 1.0})
+        self.assertEqual(lost(self._moving(-0.05, 0.10)), {"deep": 0.0, "inside": 0.0, "touching": 0.0, "near": 0.0,
+                                                           "far": 1.0, "slow": 0.0})
+        self.assertEqual(lost(self._moving(-0.002, 0.10))["touching"], 1.0)  # one fingertip on it is no grip
+        self.assertEqual(lost(self._moving(0.003, 0.10))["inside"], 1.0)     # 3 mm in: not deep, no grip
+
     def test_mesh_interior_and_intersection_volume(self):
         h = self.hands["right"]
         verts, _ = h.forward(self.rot[None], np.zeros((1, 3)))
