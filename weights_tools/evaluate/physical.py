@@ -137,10 +137,11 @@ def sequence_frames(seq, obj, hands, points, top, fps=30, spacing=VOXEL):
     for side in seq.rot:
         sdf = quality.hand_object_sdf(seq, obj, hands, side)
         depth = np.maximum(depth, np.maximum(-sdf, 0).max(1))
-        gap = np.minimum(gap, sdf.min(1))
+        nearest = sdf.min(1)
+        gap = np.minimum(gap, nearest)
         tips = np.maximum(tips, (sdf[:, hands[side].tips] < grasp.TOUCH).sum(1))
         verts, joints = hands[side].forward(seq.rot[side], seq.wrist[side])
-        for f in np.flatnonzero(sdf.min(1) < 0):
+        for f in np.flatnonzero(nearest < 0):
             volume[f] += intersection_volume(verts[f], hands[side].faces, obj, seq.obj_rot[f], seq.obj_t[f],
                                              float(seq.angle[f]), spacing)
         hand_jerk.append(jerk(joints, fps))
@@ -152,6 +153,10 @@ def sequence_frames(seq, obj, hands, points, top, fps=30, spacing=VOXEL):
             "object_jerk": jerk(posed, fps), "gap": gap, "object_speed": speed}
 
 
+def _mean(x):
+    return float(x.mean()) if len(x) else float("nan")
+
+
 def realism_lost(cat):
     """The realism-lost breakdown (module docstring) of frame-pooled ``sequence_frames`` arrays."""
     deep = cat["penetration"] >= MAX_DEPTH
@@ -160,20 +165,17 @@ def realism_lost(cat):
             "near": (gap >= grasp.TOUCH) & (gap < NEAR_GAP), "far": gap >= NEAR_GAP}
     lost = {"deep": deep} | {k: ungripped & b for k, b in bins.items()}
     lost["slow"] = cat["must_hold"] & (cat["object_speed"] < SLOW_HOLD)
-    return {k: float(v.mean()) if len(v) else float("nan") for k, v in lost.items()}
+    return {k: _mean(v) for k, v in lost.items()}
 
 
 def summarize(frames):
     """One table row from ``sequence_frames`` of several sequences (frame-pooled means)."""
     cat = {k: np.concatenate([f[k] for f in frames]) for k in frames[0]}
     hold = cat["must_hold"]
-
-    def mean(x):
-        return float(x.mean()) if len(x) else float("nan")
     return {"sequences": len(frames), "frames": int(len(cat["penetration"])),
-            "penetration_mean_mm": mean(cat["penetration"]) * 1e3,
-            "penetration_max_mm": mean(np.array([f["penetration"].max() for f in frames])) * 1e3,
-            "volume_cm3": mean(cat["volume"]) * 1e6,
-            "must_hold_share": mean(hold), "contact_ratio": mean(cat["contact"][hold]),
-            "hand_jerk": mean(cat["hand_jerk"]), "object_jerk": mean(cat["object_jerk"]),
-            "realism": mean(cat["realistic"]), "lost": realism_lost(cat)}
+            "penetration_mean_mm": _mean(cat["penetration"]) * 1e3,
+            "penetration_max_mm": _mean(np.array([f["penetration"].max() for f in frames])) * 1e3,
+            "volume_cm3": _mean(cat["volume"]) * 1e6,
+            "must_hold_share": _mean(hold), "contact_ratio": _mean(cat["contact"][hold]),
+            "hand_jerk": _mean(cat["hand_jerk"]), "object_jerk": _mean(cat["object_jerk"]),
+            "realism": _mean(cat["realistic"]), "lost": realism_lost(cat)}
