@@ -2,7 +2,7 @@
 
     rows = x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS)
     rows[0] = {"t": 0, "object_cm": ..., "hand_cm": ..., "hand_rot6d_rms": ..., "hand_jitter_mm": ...,
-               "hand_rot6d_jitter": ..., "copy_hand_cm": ...}
+               "hand_rot6d_jitter": ..., "copy_hand_cm": ..., "hand_gain": ...}
 
 For each t the batch's ground truth x0 is noised to x_t = √ᾱ_t x0 + √(1 − ᾱ_t) ε (one fixed ε
 per t, seed 0) and the model predicts x̂0(x_t, t, condition). Errors are over valid frames:
@@ -13,7 +13,12 @@ runs of three valid frames: the part of the error that changes from frame to fra
 offset or a slow drift does not count), the hands' translations as a mean norm in mm and
 their rot6d entries as an RMS — an x̂0 that copies x_t's noise trembles (at t = 0 a copy
 gives ~25 mm), a smooth one does not. ``copy_hand_cm`` is the error of x_t / √ᾱ_t itself,
-what simply reading the input gives.
+what simply reading the input gives. ``hand_gain`` is how far x̂0's hand translations follow
+x_t's: both hands' translations in x_t are shifted as a 1 cm shift of x0 would shift them
+(by √ᾱ_t cm) and the gain is x̂0's shift in cm, mean over coordinates and valid frames. A
+network that denoises has it near 1 at small t (at t = 0 x_t tells x0 to ~1 cm, finer than
+any condition does) and falling with t; a constant small gain at every t is a network that
+passes a fixed fraction of x_t through and otherwise predicts the mean placement.
 
 A network that denoises gets more exact as t falls (at t = 0, x_t is x0 within about 1 cm: 0.64 cm per coordinate).
 A row that stays flat from t = 900 down to t = 0 means the network ignores x_t and
@@ -29,6 +34,7 @@ __all__ = ["NOISE_LEVELS", "x0_errors", "condition_of", "format_rows"]
 
 NOISE_LEVELS = (0, 10, 100, 300, 900)
 AGENTS = ("x_lhand", "x_rhand", "x_obj")
+GAIN_SHIFT = 0.01  # m, the shift of x0 that hand_gain follows through x_t
 
 
 @torch.no_grad()
@@ -45,6 +51,10 @@ def x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS):
         preds = dict(zip(AGENTS, texthom(*xs, condition, tt, batch["c_text"], batch["valid_l"], batch["valid_r"],
                                          batch["valid"])))
         copies = {k: x / schedule.alpha_bars[int(t)].sqrt() for k, x in zip(AGENTS, xs)}
+        shift = torch.zeros(batch["x_lhand"].shape[-1])
+        shift[:3] = GAIN_SHIFT * schedule.alpha_bars[int(t)].sqrt()
+        shifted = texthom(xs[0] + shift, xs[1] + shift, xs[2], condition, tt, batch["c_text"], batch["valid_l"],
+                          batch["valid_r"], batch["valid"])
 
         def translation_cm(pred, keys):
             err = torch.cat([(pred[k][..., :3] - batch[k][..., :3]).norm(dim=-1)[valid[k]] for k in keys])
@@ -57,7 +67,9 @@ def x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS):
                      "hand_cm": translation_cm(preds, hands), "hand_rot6d_rms": float(rot.mean().sqrt()),
                      "hand_jitter_mm": float(jitter[:, :3].norm(dim=-1).mean()) * 1000,
                      "hand_rot6d_jitter": float((jitter[:, 3:] ** 2).mean().sqrt()),
-                     "copy_hand_cm": translation_cm(copies, hands)})
+                     "copy_hand_cm": translation_cm(copies, hands),
+                     "hand_gain": float(torch.cat([(moved[..., :3] - preds[k][..., :3])[valid[k]].flatten()
+                                                   for moved, k in zip(shifted, hands)]).mean()) / GAIN_SHIFT})
     return rows
 
 
@@ -69,9 +81,11 @@ def _second_difference(err, valid):
 
 def format_rows(rows):
     """The table's "Denoiser" lines."""
-    lines = ["       t   object cm   hands cm   hands rot6d rms   jitter: hands mm   rot6d   x_t alone: hands cm"]
+    lines = ["       t   object cm   hands cm   hands rot6d rms   jitter: hands mm   rot6d   x_t alone: hands cm"
+             "   x_t gain"]
     lines += [f"  {r['t']:6d}   {r['object_cm']:9.2f}   {r['hand_cm']:8.2f}   {r['hand_rot6d_rms']:15.4f}   "
-              f"{r['hand_jitter_mm']:16.2f}   {r['hand_rot6d_jitter']:5.4f}   {r['copy_hand_cm']:19.2f}" for r in rows]
+              f"{r['hand_jitter_mm']:16.2f}   {r['hand_rot6d_jitter']:5.4f}   {r['copy_hand_cm']:19.2f}"
+              f"   {r['hand_gain']:8.3f}" for r in rows]
     return lines
 
 

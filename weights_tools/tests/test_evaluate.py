@@ -369,7 +369,7 @@ class _Mean(torch.nn.Module):
 
 class DenoiserTests(unittest.TestCase):
     def test_errors_by_noise_level(self):
-        """A network that reads x_t gets exact as t falls; one that ignores it stays flat."""
+        """A network that reads x_t gets exact as t falls (gain 1); one that ignores it stays flat (gain 0)."""
         gen = torch.Generator().manual_seed(3)
         b, frames = 4, 30
         batch = {k: 0.1 * torch.randn(b, frames, n, generator=gen)
@@ -382,6 +382,7 @@ class DenoiserTests(unittest.TestCase):
         self.assertEqual([r["t"] for r in copy], list(denoising.NOISE_LEVELS))
         for r in copy:
             self.assertAlmostEqual(r["hand_cm"], r["copy_hand_cm"], places=4)
+            self.assertAlmostEqual(r["hand_gain"], 1.0, places=3)   # a copy follows x_t fully
         errs = [r["hand_cm"] for r in copy]
         self.assertEqual(errs, sorted(errs))
         self.assertLess(errs[0], 2.0)         # x_0 is x0 within the first step's noise
@@ -395,6 +396,7 @@ class DenoiserTests(unittest.TestCase):
         self.assertEqual(len({round(r["hand_rot6d_rms"], 6) for r in mean}), 1)
         self.assertGreater(mean[0]["hand_cm"], 10.0)
         self.assertEqual(len({round(r["hand_jitter_mm"], 6) for r in mean}), 1)
+        self.assertEqual({r["hand_gain"] for r in mean}, {0.0})
         smooth = dict(batch, x_lhand=torch.zeros_like(batch["x_lhand"]), x_rhand=torch.full_like(batch["x_rhand"], 0.1))
         exact = denoising.x0_errors(_Mean(), schedule, smooth, torch.zeros(b, 4))[0]  # x̂0 = x0
         self.assertEqual((exact["hand_jitter_mm"], exact["hand_rot6d_jitter"]), (0.0, 0.0))
