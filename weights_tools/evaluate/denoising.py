@@ -48,13 +48,17 @@ def x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS):
         tt = torch.full((batch["x_obj"].shape[0],), int(t), dtype=torch.long)
         gen = torch.Generator().manual_seed(0)
         xs = [schedule.q_sample(batch[k], tt, torch.randn(batch[k].shape, generator=gen)) for k in AGENTS]
-        preds = dict(zip(AGENTS, texthom(*xs, condition, tt, batch["c_text"], batch["valid_l"], batch["valid_r"],
-                                         batch["valid"])))
-        copies = {k: x / schedule.alpha_bars[int(t)].sqrt() for k, x in zip(AGENTS, xs)}
+        signal = schedule.alpha_bars[int(t)].sqrt()  # x_t's scale of x0
+
+        def predict(x_lhand, x_rhand, x_obj):
+            return dict(zip(AGENTS, texthom(x_lhand, x_rhand, x_obj, condition, tt, batch["c_text"],
+                                            batch["valid_l"], batch["valid_r"], batch["valid"])))
+
+        preds = predict(*xs)
+        copies = {k: x / signal for k, x in zip(AGENTS, xs)}
         shift = torch.zeros(batch["x_lhand"].shape[-1])
-        shift[:3] = GAIN_SHIFT * schedule.alpha_bars[int(t)].sqrt()
-        shifted = texthom(xs[0] + shift, xs[1] + shift, xs[2], condition, tt, batch["c_text"], batch["valid_l"],
-                          batch["valid_r"], batch["valid"])
+        shift[:3] = GAIN_SHIFT * signal
+        moved = predict(xs[0] + shift, xs[1] + shift, xs[2])
 
         def translation_cm(pred, keys):
             err = torch.cat([(pred[k][..., :3] - batch[k][..., :3]).norm(dim=-1)[valid[k]] for k in keys])
@@ -68,8 +72,8 @@ def x0_errors(texthom, schedule, batch, condition, ts=NOISE_LEVELS):
                      "hand_jitter_mm": float(jitter[:, :3].norm(dim=-1).mean()) * 1000,
                      "hand_rot6d_jitter": float((jitter[:, 3:] ** 2).mean().sqrt()),
                      "copy_hand_cm": translation_cm(copies, hands),
-                     "hand_gain": float(torch.cat([(moved[..., :3] - preds[k][..., :3])[valid[k]].flatten()
-                                                   for moved, k in zip(shifted, hands)]).mean()) / GAIN_SHIFT})
+                     "hand_gain": float(torch.cat([(moved[k][..., :3] - preds[k][..., :3])[valid[k]].flatten()
+                                                   for k in hands]).mean()) / GAIN_SHIFT})
     return rows
 
 

@@ -63,9 +63,9 @@ def object_speed(posed, fps):
     return np.linalg.norm(np.gradient(posed, axis=0), axis=-1).max(-1) * fps
 
 
-def must_hold(posed, fps):
-    """[L] bool: the fastest object point moves faster than HOLD_SPEED."""
-    return object_speed(posed, fps) > HOLD_SPEED
+def must_hold(speed):
+    """[L] bool of object_speed's [L]: the fastest object point moves faster than HOLD_SPEED."""
+    return speed > HOLD_SPEED
 
 
 def jerk(positions, fps):
@@ -147,7 +147,7 @@ def sequence_frames(seq, obj, hands, points, top, fps=30, spacing=VOXEL):
         hand_jerk.append(jerk(joints, fps))
     posed = posed_points(seq, points, top)
     speed = object_speed(posed, fps)
-    hold = speed > HOLD_SPEED
+    hold = must_hold(speed)
     return {"penetration": depth, "volume": volume, "tips": tips, "must_hold": hold, "contact": tips >= MIN_TIPS,
             "realistic": frame_realism(depth, tips, hold), "hand_jerk": np.mean(hand_jerk, 0),
             "object_jerk": jerk(posed, fps), "gap": gap, "object_speed": speed}

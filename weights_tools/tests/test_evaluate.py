@@ -187,8 +187,8 @@ class PhysicalTests(unittest.TestCase):
         fps, t = 30, np.arange(10) / 30
         moving = np.zeros((10, 2, 3))
         moving[..., 0] = 0.05 * t[:, None]  # 5 cm/s
-        self.assertTrue(physical.must_hold(moving, fps).all())
-        self.assertFalse(physical.must_hold(moving / 5, fps).any())  # 1 cm/s
+        self.assertTrue(physical.must_hold(physical.object_speed(moving, fps)).all())
+        self.assertFalse(physical.must_hold(physical.object_speed(moving / 5, fps)).any())  # 1 cm/s
         depth = [0.001, 0.006, 0.001, 0.001, 0.0049, 0.0]
         tips = [0, 5, 2, 3, 4, 0]
         hold = [False, False, True, True, True, False]
