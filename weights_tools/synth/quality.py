@@ -1,13 +1,16 @@
 """Checks of generated interactions (used by the tests) and a statistics CLI.
 
     /usr/bin/python3 -m synth.quality --count 200 --seed 0      # from weights_tools/
+    /usr/bin/python3 -m synth.quality --blur DIR/train.npz      # a stored split's mean blur
 
 Per sequence: the signed distance of every hand vertex to the object in every frame
 (penetration = negative), the fingertips on the object while holding, how rigidly the
-object follows a holding hand, the table clearance, the contact-map size.
+object follows a holding hand, the table clearance, the contact-map size. Per stored
+split: the mean blur (``mean_blur``).
 """
 
 import argparse
+import collections
 import json
 import os
 import sys
@@ -18,7 +21,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from synth import dataset, grasp, hand as handlib, interactions, objects  # noqa: E402
 
-__all__ = ["hand_object_sdf", "attachment_drift", "table_clearance", "sequence_stats"]
+__all__ = ["hand_object_sdf", "attachment_drift", "table_clearance", "sequence_stats", "mean_blur"]
 
 
 def _to_object(seq, points, f):
@@ -92,13 +95,59 @@ def sequence_stats(seq, obj, hands, contact):
     return out
 
 
+def mean_blur(data):
+    """What a network that predicts the mean of what its condition does not decide would
+    miss by: per (category, verb, hand type, first hand, hand) group of a loaded split
+    (``dataset.load``), the rms distance (m) of each holding frame's hand-minus-object
+    translation to the group's mean at the same frame index. {group: (rms, sequences)}."""
+    a, groups = data.a, collections.defaultdict(list)
+    for i in range(len(data)):
+        obj = data.frames(i, "x_obj")[:, :3]
+        for side in ("lhand", "rhand"):
+            x = data.frames(i, "x_" + side)
+            if x is None:
+                continue
+            start = a[side + "_start"]
+            key = tuple(str(a[k][i]) for k in ("category", "verb", "hand_type", "first_hand")) + (side,)
+            groups[key].append((x[:, :3] - obj, a["holding_" + side][start[i]:start[i + 1]]))
+    out = {}
+    for key, items in groups.items():
+        longest = max(len(off) for off, _ in items)
+        total, count = np.zeros((longest, 3)), np.zeros(longest)
+        for off, _ in items:
+            total[:len(off)] += off
+            count[:len(off)] += 1
+        mean = total / count[:, None]
+        sq = np.concatenate([((off - mean[:len(off)])[hold] ** 2).sum(1) for off, hold in items])
+        if len(sq):
+            out[key] = (float(np.sqrt(sq.mean())), len(items))
+    return out
+
+
+def _blur_summary(path):
+    blur = mean_blur(dataset.load(path))
+    big = np.array([rms for rms, n in blur.values() if n >= 5]) * 100
+    per_verb = collections.defaultdict(list)
+    for (_, verb, *_), (rms, n) in blur.items():
+        per_verb[verb].append((rms, n))
+    return {"groups": len(blur), "groups_with_5_or_more": len(big),
+            "cm_over_those": {"median": round(float(np.median(big)), 2), "p25": round(float(np.percentile(big, 25)), 2),
+                              "p75": round(float(np.percentile(big, 75)), 2)},
+            "cm_per_verb_median": {v: round(float(np.median([r for r, n in g if n >= 5] or [np.nan])) * 100, 2)
+                                   for v, g in sorted(per_verb.items())}}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--count", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--split", default="train")
     ap.add_argument("--cache", default="/tmp/t2h_synth/grasps")
+    ap.add_argument("--blur", metavar="NPZ", help="print the mean blur of this stored split instead")
     args = ap.parse_args(argv)
+    if args.blur:
+        print(json.dumps(_blur_summary(args.blur), indent=1))
+        return 0
     import torch
     torch.set_num_threads(1)
     from synth import generate_dataset

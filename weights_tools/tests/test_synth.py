@@ -275,6 +275,24 @@ class SequenceTests(unittest.TestCase):
         self.assertEqual(dataset.plan(3, "train", 11), dataset.plan(3, "train", 11))
         self.assertNotEqual(dataset.plan(3, "train", 11), dataset.plan(4, "train", 11))
 
+    def test_mean_blur(self):
+        # Two right-hand pick-ups of a mug, 3 and 2 frames held, the second's hand 2 cm off in x;
+        # a left-hand one alone in its group.
+        x_r = np.zeros((5, 99), np.float32)
+        x_r[3:, 0] = 0.02
+        arrays = {"meta": "{}", "length": np.array([3, 2, 2]), "frame_start": np.array([0, 3, 5, 7]),
+                  "x_obj": np.zeros((7, 10), np.float32), "category": np.array(["mug"] * 3),
+                  "verb": np.array(["pick_up"] * 3), "hand_type": np.array(["right", "right", "left"]),
+                  "first_hand": np.array([""] * 3), "rhand_start": np.array([0, 3, 5, 5]), "x_rhand": x_r,
+                  "holding_rhand": np.ones(5, bool), "lhand_start": np.array([0, 0, 0, 2]),
+                  "x_lhand": np.ones((2, 99), np.float32), "holding_lhand": np.ones(2, bool)}
+        blur = quality.mean_blur(dataset.Dataset(arrays))
+        # Per-frame means 1, 1, 0 cm: four frames 1 cm off, one on it.
+        rms, n = blur[("mug", "pick_up", "right", "", "rhand")]
+        self.assertEqual(n, 2)
+        self.assertAlmostEqual(rms, np.sqrt(4 * 0.01 ** 2 / 5), places=7)
+        self.assertEqual(blur[("mug", "pick_up", "left", "", "lhand")], (0.0, 1))
+
 
 class TextAndSplitTests(unittest.TestCase):
     def test_prompts(self):
