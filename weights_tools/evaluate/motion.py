@@ -73,14 +73,12 @@ def _sequence(data, i, x_obj, x_hands, hands, rotation, holding):
 
 def from_dataset(data, i, hands):
     """Sequence ``i`` of a loaded split (``synth.dataset.Dataset``), its holding flags included."""
-    a = data.a
     x_hands, holding = {}, {}
     for side, key, short in SIDES:
         x = data.frames(i, key)
         if x is not None:
-            start = a[short + "_start"]
             x_hands[side] = x
-            holding[side] = a["holding_" + short][start[i]:start[i + 1]].astype(bool)
+            holding[side] = data.holding(i, short)
     return _sequence(data, i, data.frames(i, "x_obj"), x_hands, hands, data.meta["object_rotation"], holding)
 
 

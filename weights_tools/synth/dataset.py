@@ -287,6 +287,13 @@ class Dataset:
             return None
         return a[key][start[i]:start[i + 1]].astype(np.float32)
 
+    def holding(self, i, hand):
+        """[L] bool of sequence i: the hand ("lhand" / "rhand") holds the object (None if absent)."""
+        start = self.a[hand + "_start"]
+        if start[i] == start[i + 1]:
+            return None
+        return self.a["holding_" + hand][start[i]:start[i + 1]].astype(bool)
+
     def object_points(self, i):
         k = self.a["object_index"][i]
         return self.a["obj_points"][k], self.a["obj_point_top"][k]

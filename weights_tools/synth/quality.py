@@ -107,9 +107,8 @@ def mean_blur(data):
             x = data.frames(i, "x_" + side)
             if x is None:
                 continue
-            start = a[side + "_start"]
             key = tuple(str(a[k][i]) for k in ("category", "verb", "hand_type", "first_hand")) + (side,)
-            groups[key].append((x[:, :3] - obj, a["holding_" + side][start[i]:start[i + 1]]))
+            groups[key].append((x[:, :3] - obj, data.holding(i, side)))
     out = {}
     for key, items in groups.items():
         longest = max(len(off) for off, _ in items)
@@ -125,16 +124,17 @@ def mean_blur(data):
 
 
 def _blur_summary(path):
+    """The CLI's summary over the groups of 5 or more sequences, in cm."""
     blur = mean_blur(dataset.load(path))
-    big = np.array([rms for rms, n in blur.values() if n >= 5]) * 100
-    per_verb = collections.defaultdict(list)
-    for (_, verb, *_), (rms, n) in blur.items():
-        per_verb[verb].append((rms, n))
-    return {"groups": len(blur), "groups_with_5_or_more": len(big),
-            "cm_over_those": {"median": round(float(np.median(big)), 2), "p25": round(float(np.percentile(big, 25)), 2),
-                              "p75": round(float(np.percentile(big, 75)), 2)},
-            "cm_per_verb_median": {v: round(float(np.median([r for r, n in g if n >= 5] or [np.nan])) * 100, 2)
-                                   for v, g in sorted(per_verb.items())}}
+    kept = {key: rms * 100 for key, (rms, n) in blur.items() if n >= 5}
+    cm = np.array(list(kept.values()))
+    per_verb = {verb: [] for _, verb, *_ in blur}  # a verb without such groups: nan
+    for (_, verb, *_), rms in kept.items():
+        per_verb[verb].append(rms)
+    return {"groups": len(blur), "groups_with_5_or_more": len(kept),
+            "cm_over_those": {"median": round(float(np.median(cm)), 2), "p25": round(float(np.percentile(cm, 25)), 2),
+                              "p75": round(float(np.percentile(cm, 75)), 2)},
+            "cm_per_verb_median": {v: round(float(np.median(g or [np.nan])), 2) for v, g in sorted(per_verb.items())}}
 
 
 def main(argv=None):
