@@ -94,9 +94,9 @@ if(T2H_PARITY_TESTS)
     ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/foreign --stages-from ${T2H_FIXTURES}/demo.t2h.gguf
     -o ${T2H_TRAIN_SMOKE}/foreign/never.t2h.gguf)
   set_tests_properties(train_default_refit_foreign_file PROPERTIES FIXTURES_REQUIRED "train_smoke;demo_model")
-  # The motion stage and the refiner trained anew on the smoke file's stages 3-5.
+  # The motion stage (its matmuls in bfloat16) and the refiner trained anew on the smoke file's stages 3-5.
   add_test(NAME train_default_smoke_retrain_motion COMMAND ${PY} ${TOOLS}/train_default.py --size smoke
-    --work ${T2H_TRAIN_SMOKE}/remotion --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --retrain-motion
+    --work ${T2H_TRAIN_SMOKE}/remotion --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --retrain-motion --bfloat16
     -o ${T2H_TRAIN_SMOKE}/remotion/remotion.t2h.gguf --force)
   set_tests_properties(train_default_smoke_retrain_motion PROPERTIES FIXTURES_REQUIRED train_smoke
     PASS_REGULAR_EXPRESSION "texthom: step 3/3.*texthom_calm: step 2/2.*refiner: step 3/3.*export: wrote .*remotion.t2h.gguf" TIMEOUT 900)

@@ -21,7 +21,8 @@ stage is skipped, a running one continues from its last snapshot, to the same re
 --stages-from FILE takes stages 3-6 (text, length, contact, motion) from a weight file this
 script made (with its vocabulary; the data must come out of the same seed and size) and
 trains the refiner alone on them; the manifest keeps the file's records of those stages.
-With --retrain-motion the motion stage is trained anew as well.
+With --retrain-motion the motion stage is trained anew as well. --bfloat16 runs the motion
+stage's encoder matmuls in bfloat16 (1.85x faster steps with AVX512-BF16; not the shipped recipe).
 
 --size smoke trains tiny networks for a few steps on a tiny dataset (the test of this
 script); --size default is the shipped model. Networks train with torch on CPU
@@ -125,11 +126,11 @@ def train_stages(work, size, seed, tokenizer, catalogue, train):
     return clip, length_model, pointfeat, contact, data, records
 
 
-def train_motion(work, size, seed, data, global_feat, hands):
+def train_motion(work, size, seed, data, global_feat, hands, bfloat16=False):
     """Stage 6, the diffusion transformer, in its two phases: (network, {stage: record})."""
     texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
     records = {stage: motion.train(work, texthom, data, global_feat, hands, size[steps], size["motion_batch"], seed,
-                                   calm=calm)
+                                   calm=calm, bfloat16=bfloat16)
                for stage, steps, calm in (("texthom", "motion_steps", False), ("texthom_calm", "calm_steps", True))}
     return texthom, records
 
@@ -199,6 +200,9 @@ def main(argv=None):
                    "weight file (made by this script) and train the refiner alone")
     p.add_argument("--retrain-motion", action="store_true", help="with --stages-from: train the motion stage anew "
                    "too (only text, length and contact come from FILE)")
+    p.add_argument("--bfloat16", action="store_true", help="run the motion stage's encoder matmuls in bfloat16: "
+                   "its steps 1.85x faster on a CPU with AVX512-BF16 (not the shipped file's recipe; "
+                   "models/QUALITY.md)")
     args = p.parse_args(argv)
     if args.retrain_motion and not args.stages_from:
         raise SystemExit("train_default: --retrain-motion needs --stages-from FILE (without it every stage is "
@@ -226,7 +230,7 @@ def main(argv=None):
     hand_path = handlib.default_hand_path()
     global_feat, hands = motion.global_features(pointfeat, data.objects), hands_of(hand_path)
     if texthom is None or args.retrain_motion:
-        texthom, motion_records = train_motion(work, size, args.seed, data, global_feat, hands)
+        texthom, motion_records = train_motion(work, size, args.seed, data, global_feat, hands, args.bfloat16)
         records.update(motion_records)
     refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
     records["refiner"] = refine.train(work, refiner, texthom.eval(), data, global_feat, hands,

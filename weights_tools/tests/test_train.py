@@ -4,7 +4,8 @@ BPE: deterministic, every corpus word one token, unknown words still encodable, 
 reads back through the reference tokenizer; the training hand layer equals synth/hand.py
 (joints and vertices, 1e-6 m); the training loop resumed from a snapshot ends with the same
 weights as an uninterrupted run (bit for bit); the losses of each stage are finite on a
-tiny batch and the motion losses vanish for a perfect prediction; the refiner's must-hold
+tiny batch and the motion losses vanish for a perfect prediction; L_dm over the near pairs
+equals the dense masked mean; bfloat16 matmuls apply inside their block only; the refiner's must-hold
 frames are those where the object moves faster than 3 cm/s; time warping matches equal
 object motions frame by frame and a later motion at the same heights; the refiner's
 initialisation standardises the hand's input features and starts from the coarse hand.
@@ -203,6 +204,68 @@ class LossTest(unittest.TestCase):
         turned = target.clone()
         turned[..., 3:] = 1.0  # rotation and articulation are L_diff's
         self.assertEqual(float(motion.path_mse(turned, target, mask)), 0.0)
+
+
+class DistanceLossTest(unittest.TestCase):
+    def test_only_pairs_nearer_than_2_cm_count(self):
+        """L_dm over the near pairs alone equals the masked mean over all (joint, point)
+        distances it replaced; a perfect prediction costs nothing."""
+        try:
+            path = handlib.default_hand_path()
+        except (OSError, SystemExit) as e:
+            raise unittest.SkipTest(f"no hand model: {e}")
+        file = t2h_gguf.read(path)
+        hands = {side: kinematics.TorchHand(file, side) for side in ("left", "right")}
+        g = torch.Generator().manual_seed(5)
+        bsz, n_frames, n_points = 2, 3, 40
+        b = {k: torch.cat([torch.randn(bsz, n_frames, 3, generator=g) * 0.05,
+                           torch.randn(bsz, n_frames, 96, generator=g)], -1) for k in ("x_lhand", "x_rhand")}
+        b["x_obj"] = torch.zeros(bsz, n_frames, 10)
+        b["x_obj"][..., 3:9] = torch.tensor([1.0, 0, 0, 1, 0, 0])  # rot6d of the identity
+        joints = torch.stack([hands["right"].joints(b["x_rhand"][i, :1])[0] for i in range(bsz)])  # [B, 21, 3]
+        b["points"] = torch.cat([joints[:, :20] + torch.randn(bsz, 20, 3, generator=g) * 0.01,
+                                 torch.randn(bsz, n_points - 20, 3, generator=g) * 0.3], 1)
+        b["top"] = torch.zeros(bsz, n_points)
+        b["valid_l"] = torch.tensor([[False] * 3, [True] * 3])
+        b["valid_r"] = torch.ones(bsz, n_frames, dtype=torch.bool)
+        sel = torch.arange(n_points)
+        truth = (b["x_lhand"], b["x_rhand"], b["x_obj"])
+        self.assertEqual(float(motion.distance_loss(hands, truth, b, sel)[0]), 0.0)
+        preds = tuple(x + torch.randn(x.shape, generator=g) * 0.003 for x in truth)
+        posed = [motion.transform_object_points(x, b["points"], motion.OBJECT_CONVENTION, b["top"])
+                 for x in (preds[2], b["x_obj"])]
+        total, count = 0.0, 0
+        for k, (side, key, mask) in enumerate((("left", "x_lhand", "valid_l"), ("right", "x_rhand", "valid_r"))):
+            m = b[mask]
+            d_pred = torch.cdist(hands[side].joints(preds[k][m]), posed[0][m])
+            d_gt = torch.cdist(hands[side].joints(b[key][m]), posed[1][m])
+            near = d_gt < motion.CONTACT_DISTANCE
+            total, count = total + float(((d_pred - d_gt) ** 2 * near).sum()), count + int(near.sum())
+        self.assertGreater(count, 20)
+        self.assertLess(count, d_gt.numel())  # far pairs exist and are left out
+        dm = float(motion.distance_loss(hands, preds, b, sel)[0])
+        self.assertAlmostEqual(dm, total / count, delta=1e-4 * total / count)
+
+
+class Bfloat16Test(unittest.TestCase):
+    def test_bfloat16_matmuls_within_the_block_only(self):
+        net = motion.build(32, 2, 64, 2, 16)
+        g = torch.Generator().manual_seed(2)
+        with torch.no_grad():
+            for p in net.seqTransEncoder.parameters():
+                p.add_(torch.randn(p.shape, generator=g) * 0.1)  # residual branches that compute something
+        x = torch.randn(7, 2, 32, generator=g)
+        encoder = net.seqTransEncoder
+        before = encoder(x)
+        with motion.bfloat16_matmuls(encoder):
+            inside = encoder(x)
+        after = encoder(x)
+        self.assertEqual(inside.dtype, torch.float32)  # the residual stream stays float32
+        self.assertTrue(torch.equal(before, after))
+        self.assertTrue(all("forward" not in vars(layer) for layer in encoder.layers))
+        err = float((inside - before).abs().max())
+        self.assertGreater(err, 0.0)  # bfloat16 rounding was there
+        self.assertLess(err, 0.1)  # on LayerNorm outputs of std 1
 
 
 class MotionInitTest(unittest.TestCase):

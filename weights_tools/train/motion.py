@@ -19,12 +19,15 @@ x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
 Two phases: the network learns to denoise without L_acc (w_acc = 0, lr LR on a cosine
 schedule; with L_acc from the start it first learnt a mean motion and was far behind after
 1800 steps), then a short calming phase (stage "texthom_calm") fine-tunes it with w_acc at
-a constant CALM_LR.
+a constant CALM_LR. With ``bfloat16`` both run the encoder layers' matmuls in bfloat16
+(bfloat16_matmuls; train_default.py --bfloat16).
 
 The object condition F = [PointNet global feature | ground-truth contact map | scale |
 centroid] (the sampled contact map replaces the ground truth at inference), the text
 feature c_text from the frozen text encoder.
 """
+
+import contextlib
 
 import torch
 
@@ -107,6 +110,23 @@ def zero_residual_branches(encoder):
             layer.linear2.weight.zero_()
 
 
+@contextlib.contextmanager
+def bfloat16_matmuls(encoder):
+    """Within the block every layer of ``encoder`` runs its matmuls in bfloat16 (CPU autocast;
+    the weights, the residual stream and the LayerNorms stay float32): the default model's
+    first 100 steps took 0.8 s each against 1.5 on this project's machine (AVX512-BF16), their
+    losses within 2 % of float32's. The input layers and heads stay float32: x_t's and x̂0's
+    translations are metres read to the mm."""
+    layers = list(encoder.layers)
+    for layer in layers:
+        layer.forward = torch.autocast("cpu", dtype=torch.bfloat16)(layer.forward)
+    try:
+        yield
+    finally:
+        for layer in layers:
+            del layer.forward  # the class's forward again
+
+
 def masked_mse(pred, target, mask, weights):
     err = ((pred - target) ** 2) * weights
     return (err * mask[..., None]).sum() / (mask.sum() * pred.shape[-1]).clamp(min=1)
@@ -165,11 +185,14 @@ def distance_loss(hands, preds, b, sel):
         if not bool(m.any()):
             continue
         j_pred, j_gt = hands[side].joints(preds[k][m]), hands[side].joints(b[key][m])   # [M, 21, 3]
-        d_pred = torch.cdist(j_pred, posed_pred[m])
-        d_gt = torch.cdist(j_gt, posed_gt[m])
-        near = d_gt < CONTACT_DISTANCE
-        dm = dm + ((d_pred - d_gt) ** 2 * near).sum()
-        n_dm += int(near.sum())
+        # Only the few per cent of (joint, point) pairs nearer than CONTACT_DISTANCE count: the
+        # distances of those alone (the full cdist with its gradient cost a tenth of a step).
+        with torch.no_grad():
+            frame, joint, point = (torch.cdist(j_gt, posed_gt[m]) < CONTACT_DISTANCE).nonzero(as_tuple=True)
+        d_pred = (j_pred[frame, joint] - posed_pred[m][frame, point]).norm(dim=-1)
+        d_gt = (j_gt[frame, joint] - posed_gt[m][frame, point]).norm(dim=-1)
+        dm = dm + ((d_pred - d_gt) ** 2).sum()
+        n_dm += int(frame.numel())
         rel_pred = r_obj_pred[m].transpose(-1, -2) @ rot6d_to_rotmat(preds[k][m][..., 3:9])
         rel_gt = r_obj_gt[m].transpose(-1, -2) @ rot6d_to_rotmat(b[key][m][..., 3:9])
         ro = ro + ((rel_pred - rel_gt) ** 2).sum()
@@ -177,9 +200,11 @@ def distance_loss(hands, preds, b, sel):
     return dm / max(n_dm, 1), ro / max(n_ro, 1)
 
 
-def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False, points_per_step=256):
+def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False, points_per_step=256,
+          bfloat16=False):
     """One phase (module docstring) of ``steps`` steps: denoising (stage "texthom"), or with
-    ``calm`` the calming fine-tune of the network that phase made (stage "texthom_calm")."""
+    ``calm`` the calming fine-tune of the network that phase made (stage "texthom_calm");
+    ``bfloat16``: the encoder's matmuls in bfloat16 (bfloat16_matmuls)."""
     schedule = Schedule()
     optimizer = torch.optim.AdamW(model.parameters(), lr=CALM_LR if calm else LR, weight_decay=0.0)
     w_hand, w_obj = feature_weights(99, TRANSLATION_WEIGHT), feature_weights(10, TRANSLATION_WEIGHT)
@@ -199,9 +224,11 @@ def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False,
         loss = diff + VELOCITY_WEIGHT * vel + acceleration_weight * acc + PATH_WEIGHT * path + DM_WEIGHT * dm + ro
         return {"loss": loss, "diff": diff, "vel": vel, "acc": acc, "path": path, "dm": dm, "ro": ro}
 
-    if calm:
-        return loop.run(work, "texthom_calm", model, optimizer, steps, step_fn, seed, log_every=25,
-                        recipe=f"{DENOISE_RECIPE} {CALM_RECIPE}, batch {batch}")
-    warm = max(1, steps // 50)
-    return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),
-                    log_every=25, recipe=f"{DENOISE_RECIPE}, batch {batch}")
+    precision = ", encoder matmuls in bfloat16" if bfloat16 else ""
+    with bfloat16_matmuls(model.seqTransEncoder) if bfloat16 else contextlib.nullcontext():
+        if calm:
+            return loop.run(work, "texthom_calm", model, optimizer, steps, step_fn, seed, log_every=25,
+                            recipe=f"{DENOISE_RECIPE} {CALM_RECIPE}, batch {batch}{precision}")
+        warm = max(1, steps // 50)
+        return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),
+                        log_every=25, recipe=f"{DENOISE_RECIPE}, batch {batch}{precision}")
