@@ -104,6 +104,10 @@ if(T2H_PARITY_TESTS)
     ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/remotion --retrain-motion
     -o ${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf)
   set_tests_properties(train_default_retrain_motion_alone PROPERTIES FIXTURES_REQUIRED train_smoke)
+  t2h_expect_failure(train_default_bfloat16_without_motion 1 "--bfloat16 is the motion stage's training"
+    ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/remotion --stages-from
+    ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --bfloat16 -o ${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf)
+  set_tests_properties(train_default_bfloat16_without_motion PROPERTIES FIXTURES_REQUIRED train_smoke)
   # A work folder is reused only by the run that made it (each stage also checks its own
   # recipe: test_train.py).
   t2h_expect_failure(train_default_other_seed 1 "holds 40 sequences of seed 0, this run wants 40 of seed 1: use a new --work folder"

@@ -207,6 +207,9 @@ def main(argv=None):
     if args.retrain_motion and not args.stages_from:
         raise SystemExit("train_default: --retrain-motion needs --stages-from FILE (without it every stage is "
                          "trained)")
+    if args.bfloat16 and args.stages_from and not args.retrain_motion:
+        raise SystemExit("train_default: --bfloat16 is the motion stage's training, which --stages-from FILE alone "
+                         "does not run (add --retrain-motion)")
     if os.path.exists(args.out) and not args.force:
         raise SystemExit(f"train_default: '{args.out}' exists (pass --force to replace it)")
     source = read_stages_file(args.stages_from) if args.stages_from else None

@@ -234,15 +234,16 @@ class DistanceLossTest(unittest.TestCase):
         preds = tuple(x + torch.randn(x.shape, generator=g) * 0.003 for x in truth)
         posed = [motion.transform_object_points(x, b["points"], motion.OBJECT_CONVENTION, b["top"])
                  for x in (preds[2], b["x_obj"])]
-        total, count = 0.0, 0
+        total, count, pairs = 0.0, 0, 0
         for k, (side, key, mask) in enumerate((("left", "x_lhand", "valid_l"), ("right", "x_rhand", "valid_r"))):
             m = b[mask]
             d_pred = torch.cdist(hands[side].joints(preds[k][m]), posed[0][m])
             d_gt = torch.cdist(hands[side].joints(b[key][m]), posed[1][m])
             near = d_gt < motion.CONTACT_DISTANCE
             total, count = total + float(((d_pred - d_gt) ** 2 * near).sum()), count + int(near.sum())
+            pairs += d_gt.numel()
         self.assertGreater(count, 20)
-        self.assertLess(count, d_gt.numel())  # far pairs exist and are left out
+        self.assertLess(count, pairs)  # far pairs exist and are left out
         dm = float(motion.distance_loss(hands, preds, b, sel)[0])
         self.assertAlmostEqual(dm, total / count, delta=1e-4 * total / count)
 

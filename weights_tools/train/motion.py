@@ -187,10 +187,11 @@ def distance_loss(hands, preds, b, sel):
         j_pred, j_gt = hands[side].joints(preds[k][m]), hands[side].joints(b[key][m])   # [M, 21, 3]
         # Only the few per cent of (joint, point) pairs nearer than CONTACT_DISTANCE count: the
         # distances of those alone (the full cdist with its gradient cost a tenth of a step).
+        p_pred, p_gt = posed_pred[m], posed_gt[m]   # [M, P, 3]
         with torch.no_grad():
-            frame, joint, point = (torch.cdist(j_gt, posed_gt[m]) < CONTACT_DISTANCE).nonzero(as_tuple=True)
-        d_pred = (j_pred[frame, joint] - posed_pred[m][frame, point]).norm(dim=-1)
-        d_gt = (j_gt[frame, joint] - posed_gt[m][frame, point]).norm(dim=-1)
+            frame, joint, point = (torch.cdist(j_gt, p_gt) < CONTACT_DISTANCE).nonzero(as_tuple=True)
+        d_pred = (j_pred[frame, joint] - p_pred[frame, point]).norm(dim=-1)
+        d_gt = (j_gt[frame, joint] - p_gt[frame, point]).norm(dim=-1)
         dm = dm + ((d_pred - d_gt) ** 2).sum()
         n_dm += int(frame.numel())
         rel_pred = r_obj_pred[m].transpose(-1, -2) @ rot6d_to_rotmat(preds[k][m][..., 3:9])
