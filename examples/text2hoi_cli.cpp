@@ -47,6 +47,8 @@ const char* usage =
     "      --guidance S       classifier-free guidance scale, 0 … 20 (default 1 = none);\n"
     "                         above 1 follows TEXT more closely, twice the work per step\n"
     "      --no-refine        skip the hand refiner (the sampler's hands as they are)\n"
+    "      --no-settle        skip settling (hands onto the moving object, out of it,\n"
+    "                         fingers curled onto it; not a stage of the release)\n"
     "      --threads N        threads to compute on, the result is the same for any N\n"
     "                         (default 0 = one per CPU)\n"
     "      --out FILE.glb     the animation (default text2hoi.glb)\n"
@@ -205,6 +207,8 @@ int generate(int argc, char** argv) {
       }
     } else if (arg == "--no-refine") {
       options.refine = false;
+    } else if (arg == "--no-settle") {
+      options.settle = false;
     } else if (arg == "--force") {
       force = true;
     } else if (arg == "--quiet") {

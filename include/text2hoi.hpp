@@ -43,6 +43,8 @@
 //   hands
 //     text2hoi/hand.hpp         the MANO hand layer: pose → vertices and 21 joints per frame
 //     text2hoi/refiner.hpp      the hand refiner: x̃ = x̂ + Δ from joints, object and contact
+//     text2hoi/settle.hpp       settling (not the release's): hands onto the moving object,
+//                               out of it, fingers curled onto its surface
 //   all of it, and out
 //     text2hoi/pipeline.hpp     Model / Pipeline: text + object → a Generation, in one call
 //     text2hoi/gltf.hpp         animated GLB export
@@ -76,6 +78,7 @@
 #include "text2hoi/sampler.hpp"
 #include "text2hoi/hand.hpp"
 #include "text2hoi/refiner.hpp"
+#include "text2hoi/settle.hpp"
 #include "text2hoi/pipeline.hpp"
 #include "text2hoi/gltf.hpp"
 #include "text2hoi/export.hpp"

@@ -153,6 +153,11 @@ if(T2H_PARITY_TESTS)
   set_tests_properties(refiner_references PROPERTIES FIXTURES_SETUP refiner_refs)
   add_test(NAME refiner_vs_pytorch COMMAND test_refiner)
   set_tests_properties(refiner_vs_pytorch PROPERTIES FIXTURES_REQUIRED refiner_refs)
+  t2h_unit_test(test_settle unit/test_settle.cpp)
+  add_test(NAME settle_references COMMAND ${PY} ${TOOLS}/tests/parity_settle.py ${T2H_FIXTURES}/settle.t2h.gguf)
+  set_tests_properties(settle_references PROPERTIES FIXTURES_SETUP settle_refs)
+  add_test(NAME settle_vs_numpy COMMAND test_settle)
+  set_tests_properties(settle_vs_numpy PROPERTIES FIXTURES_REQUIRED settle_refs)
   t2h_unit_test(test_hand unit/test_hand.cpp)
   add_test(NAME hand_references COMMAND ${PY} ${TOOLS}/tests/parity_hand.py
     ${T2H_FIXTURES}/hand_flat.t2h.gguf ${T2H_FIXTURES}/hand_mean.t2h.gguf)
@@ -290,6 +295,19 @@ if(T2H_BUILD_EXAMPLES)
     --steps 25 --sampler ddim --out ${T2H_DEFAULT_OUT}/open.glb --force --quiet)
   set_tests_properties(default_model_articulated PROPERTIES
     PASS_REGULAR_EXPRESSION "hand type: right; object: lidded box; length: [0-9]+ frames")
+  # Settling is on by default (the JSON's hands differ from the refiner's) and --no-settle
+  # gives the refiner's hands, the release's output.
+  add_test(NAME default_model_no_settle COMMAND text2hoi_cli generate "Pass the mug from the left hand to the right hand."
+    --steps 50 --seed 1 --no-settle --out ${T2H_DEFAULT_OUT}/raw.glb --json ${T2H_DEFAULT_OUT}/raw.json --force --quiet)
+  set_tests_properties(default_model_no_settle PROPERTIES FIXTURES_SETUP default_model_raw)
+  add_test(NAME default_model_settled COMMAND ${PY} -c "import json, sys
+s, r = (json.load(open(p)) for p in sys.argv[1:])
+assert r['right']['refined'] == s['right']['refined'], 'the refiner does not depend on settling'
+assert r['right']['params'] == r['right']['refined'], 'with --no-settle the output is the refiner output'
+moved = max(abs(a - b) for u, v in zip(s['right']['params'], s['right']['refined']) for a, b in zip(u, v))
+assert moved > 1e-3, 'settling moved nothing'
+print('settled: hand vectors moved up to %.4f' % moved)" ${T2H_DEFAULT_OUT}/pass.json ${T2H_DEFAULT_OUT}/raw.json)
+  set_tests_properties(default_model_settled PROPERTIES FIXTURES_REQUIRED "default_model_glb;default_model_raw")
   add_test(NAME default_model_inspect COMMAND text2hoi_cli inspect ${PROJECT_SOURCE_DIR}/models/text2hoi-default.t2h.gguf)
   set_tests_properties(default_model_inspect PROPERTIES PASS_REGULAR_EXPRESSION "text2hoi\\.training\\.manifest")
 endif()

@@ -53,6 +53,8 @@ export interface GenerateOptions {
   frames?: number;
   /** Run the hand refiner (default true). */
   refine?: boolean;
+  /** Settle the hands onto the object (default true; false gives the release's output). */
+  settle?: boolean;
   /** Threads of this generation: 0 (default) = model.info.threads; else 1 … model.info.threads. */
   threads?: number;
   /** After every diffusion step; return false to cancel (a Text2HOIError with code 'cancelled'). */
@@ -60,8 +62,10 @@ export interface GenerateOptions {
 }
 
 export interface HandResult {
-  /** [frames * paramCount] refined hand vectors [t (3) | rot6d × 16]. */
+  /** [frames * paramCount] the final hand vectors [t (3) | rot6d × 16]: refined, then settled. */
   params: Float32Array;
+  /** [frames * paramCount] the refiner's, before settling (the release's output). */
+  refined: Float32Array;
   /** [frames * paramCount] the sampler's, before the refiner. */
   coarse: Float32Array;
   /** [frames * vertexCount * 3] metres. */
@@ -74,7 +78,7 @@ export interface HandResult {
 }
 
 export interface Timings {
-  text: number; object: number; diffusion: number; hands: number; refiner: number; total: number;
+  text: number; object: number; diffusion: number; hands: number; refiner: number; settle: number; total: number;
 }
 
 export class Generation {

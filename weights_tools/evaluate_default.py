@@ -117,8 +117,8 @@ def main(argv=None):
     t = time.time()
     frames = {key: [] for key, _ in table.ROWS}
     feats = {key: [] for key, _ in table.ROWS}
-    groups = {"refined": [], "coarse": []}  # multimodality: per prompt, the features of each seed
-    hands_key = {"refined": "params", "coarse": "coarse"}  # the JSON's refined and sampler hands
+    groups = {"settled": [], "refined": [], "coarse": []}  # multimodality: per prompt, the features of each seed
+    hands_key = {"settled": "params", "refined": "refined", "coarse": "coarse"}  # the JSON's final, refined, sampler hands
     agree = 0
     for i in items:
         gen = gens[i, 0]

@@ -149,6 +149,8 @@ typedef struct t2h_generate_options {
   float guidance;                    // classifier-free guidance scale 0 … 20; 0 here means
                                      //   1 = none (the release), so that all-zero = defaults
   int skip_refiner;                  // nonzero: the sampler's hands as they are
+  int skip_settling;                 // nonzero: the refined hands as they are, the release's
+                                     //   output (settle.hpp)
   int threads;                       // 0 = one per CPU; 1 = the calling thread only; the
                                      //   result is the same for any count
   t2h_progress_fn progress;          // may be NULL
@@ -379,6 +381,7 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
   o.seed = c.seed;
   o.frames = c.frames;
   o.refine = c.skip_refiner == 0;
+  o.settle = c.skip_settling == 0;
   o.threads = c.threads;
   if (c.progress) o.progress = [fn = c.progress, user = c.progress_user](int64_t done, int64_t total) { return fn(user, done, total) == 0; };
   g.prompt = o.text;

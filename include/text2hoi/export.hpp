@@ -11,7 +11,8 @@
 // red = contact). Positions are metres in the model's frame; when the model's frame is
 // z-up (metadata text2hoi.dataset.up_axis = "z") they are turned to glTF's +Y up.
 // JSON: {"prompt", "seed", "model", "hand_type", "object_name", "frames", "fps", "timings_ms",
-// "object": {"params": [frames][9|10]}, "left"/"right": {"params", "coarse", "joints"},
+// "object": {"params": [frames][9|10]}, "left"/"right": {"params" (final: settled),
+// "refined" (the refiner's), "coarse" (the sampler's), "joints" (of params)},
 // "contact": {"points": [N][3], "probability": [N], "contact": [N]}} — arrays row-major,
 // frames first, as in pipeline.hpp.
 #pragma once
@@ -174,7 +175,7 @@ inline std::string generation_json(const Pipeline& pipeline, const Generation& g
   j.key("frames").value(g.frames).key("fps").value(pipeline.fps());
   j.key("units").value("metres; rot6d = first two rotation columns, row by row");
   j.key("timings_ms").begin_object().key("text").value(g.timings.text).key("object").value(g.timings.object);
-  j.key("diffusion").value(g.timings.diffusion).key("refiner").value(g.timings.refiner).key("hands").value(g.timings.hands);
+  j.key("diffusion").value(g.timings.diffusion).key("refiner").value(g.timings.refiner).key("settle").value(g.timings.settle).key("hands").value(g.timings.hands);
   j.key("total").value(g.timings.total).end_object();
   j.key("object").begin_object().key("params");
   rows(g.object_params, g.object_params.cols());
@@ -183,6 +184,8 @@ inline std::string generation_json(const Pipeline& pipeline, const Generation& g
     if (!hand->present) continue;
     j.key(side).begin_object().key("params");
     rows(hand->params, hand->params.cols());
+    j.key("refined");
+    rows(hand->refined, hand->refined.cols());
     j.key("coarse");
     rows(hand->coarse, hand->coarse.cols());
     j.key("joints");

@@ -18,7 +18,9 @@
 //   mesh → geometry.hpp 1024 FPS points, normalised → pointnet.hpp → cvae.hpp contact map
 //   both → denoiser.hpp × sampler.hpp (1000 DDPM steps, x0 prediction) → coarse motion
 //   coarse hands → hand.hpp joints; object pose → posed points → refiner.hpp → refined hands
-//   refined hands → hand.hpp vertices and joints
+//   refined hands, object mesh → settle.hpp (not the release's: hands onto the moving
+//            object, out of it, fingers curled onto it; GenerateOptions::settle)
+//   settled hands → hand.hpp vertices and joints
 // Random draws come from one rng.hpp generator seeded with options.seed (the sampler's
 // header documents which numbers each draw uses), so the same seed gives the same
 // result on every platform, and weights_tools/reference/pipeline.py replays it exactly.
@@ -59,6 +61,7 @@
 #include "refiner.hpp"
 #include "rng.hpp"
 #include "sampler.hpp"
+#include "settle.hpp"
 #include "tokenizer.hpp"
 #include "weights.hpp"
 
@@ -81,6 +84,9 @@ struct GenerateOptions {
   std::optional<HandType> hand;  // overrides the text lookup
   int64_t frames = 0;            // 0 = the length CVAE's; else 1 … max_frames
   bool refine = true;            // run the refiner on the sampler's hands
+  // Settle the hands onto the object (settle.hpp): not in the release, whose output this
+  // gives when false.
+  bool settle = true;
   // Diffusion steps: 0 = all of the schedule's (1000, the release); fewer (2 … T) run the
   // respaced process, DDPM or DDIM (sampler.hpp).
   int64_t steps = 0;
@@ -102,7 +108,8 @@ struct GenerateOptions {
 struct HandMotion {
   bool present = false;
   Tensor coarse;    // [frames, hand_features] the sampler's hand vectors
-  Tensor params;    // [frames, hand_features] refined (the coarse ones when refine is off)
+  Tensor refined;   // [frames, hand_features] the refiner's (the coarse ones when refine is off)
+  Tensor params;    // [frames, hand_features] settled (the refined ones when settle is off)
   Tensor vertices;  // [frames, V, 3] from params
   Tensor joints;    // [frames, J + tips, 3] (MANO: 16 + 5 = 21)
 };
@@ -119,7 +126,7 @@ struct Generation {
   Tensor contact;                 // [N] 1 = contact, 0 = none (probability > threshold)
   Tensor text_feature;            // [embed_dim] c_text
   struct Timings {                // milliseconds
-    double text = 0, object = 0, diffusion = 0, hands = 0, refiner = 0, total = 0;
+    double text = 0, object = 0, diffusion = 0, hands = 0, refiner = 0, settle = 0, total = 0;
   } timings;
 };
 
@@ -452,17 +459,31 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
       inputs[h] = Tensor(Shape{L, rc.input_features});
       if (Status s = refiner_.assemble_input(hands[h]->coarse.data(), joints.data(), posed.data(), g.contact.data(), L, inputs[h].data()); !s)
         return s;
-      hands[h]->params = Tensor(Shape{L, H});
+      hands[h]->refined = Tensor(Shape{L, H});
     }
     if (Status s = refiner_.refine(left ? inputs[0].data() : nullptr, right ? inputs[1].data() : nullptr, L,
-                                   left ? g.left.params.data() : nullptr, right ? g.right.params.data() : nullptr);
+                                   left ? g.left.refined.data() : nullptr, right ? g.right.refined.data() : nullptr);
         !s)
       return s;
   } else {
     for (int h = 0; h < 2; ++h)
-      if (present[h]) hands[h]->params = hands[h]->coarse;
+      if (present[h]) hands[h]->refined = hands[h]->coarse;
   }
   g.timings.refiner = detail::elapsed_ms(t0);
+
+  // Settling (its time 0 when off).
+  for (int h = 0; h < 2; ++h)
+    if (present[h]) hands[h]->params = Tensor(Shape{L, H}, hands[h]->refined.data());
+  if (options.settle) {
+    t0 = clock::now();
+    Result<ObjectSurface> surface = ObjectSurface::build(*mesh, vertex_top);
+    if (!surface) return surface.status();
+    const SettleInput in{&convention_, g.object_params.data(), L, g.object_points.data(), n, point_top.empty() ? nullptr : point_top.data(), fps_};
+    if (Status s = settle_hands(*surface, in, {&left_hand_, &right_hand_}, {left ? g.left.params.data() : nullptr, right ? g.right.params.data() : nullptr});
+        !s)
+      return s;
+    g.timings.settle = detail::elapsed_ms(t0);
+  }
 
   // Final hands.
   t0 = clock::now();

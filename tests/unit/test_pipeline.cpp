@@ -69,10 +69,33 @@ t2h::HandType hand_type(const std::string& s) {
 
 }  // namespace
 
+TEST_CASE("settling changes the output hands only") {
+  Fixture& f = fixture();
+  t2h::GenerateOptions options = f.options;
+  options.frames = 12;
+  options.hand = t2h::HandType::both;
+  options.settle = false;
+  auto raw = f.model.generate(options);
+  REQUIRE_MESSAGE(raw, raw.status().message());
+  options.settle = true;
+  auto settled = f.model.generate(options);
+  REQUIRE_MESSAGE(settled, settled.status().message());
+  CHECK(raw->object_params.values() == settled->object_params.values());
+  for (const auto& [a, b] : {std::pair{&raw->left, &settled->left}, std::pair{&raw->right, &settled->right}}) {
+    CHECK(a->coarse.values() == b->coarse.values());
+    CHECK(a->refined.values() == b->refined.values());
+    CHECK(a->params.values() == a->refined.values());
+    CHECK(b->params.shape() == b->refined.shape());
+  }
+  CHECK(settled->timings.settle > 0);
+  CHECK(raw->timings.settle == 0);
+}
+
 TEST_CASE("the whole generation matches the PyTorch reference pipeline") {
   Fixture& f = fixture();
   int64_t steps_seen = 0;
   t2h::GenerateOptions options = f.options;
+  options.settle = false;  // the reference is the release's pipeline
   options.progress = [&](int64_t done, int64_t total) {
     CHECK(done == steps_seen + 1);
     CHECK(total == f.model.pipeline().schedule().steps());
@@ -101,7 +124,8 @@ TEST_CASE("the whole generation matches the PyTorch reference pipeline") {
     REQUIRE(hand->present == present);
     if (!present) continue;
     expect_close(std::string(side) + "_coarse", hand->coarse, 1e-3);
-    expect_close(std::string(side) + "_refined", hand->params, 1e-3);
+    expect_close(std::string(side) + "_refined", hand->refined, 1e-3);
+    CHECK(hand->params.values() == hand->refined.values());  // settle off: the release's output
     expect_close(std::string(side) + "_vertices", hand->vertices, 1e-3);
     expect_close(std::string(side) + "_joints", hand->joints, 1e-3);
   }
@@ -122,6 +146,7 @@ void check_identical(const t2h::Generation& a, const t2h::Generation& b) {
   for (const auto& [x, y] : {std::pair{&a.left, &b.left}, std::pair{&a.right, &b.right}}) {
     REQUIRE(x->present == y->present);
     CHECK(x->coarse.values() == y->coarse.values());
+    CHECK(x->refined.values() == y->refined.values());
     CHECK(x->params.values() == y->params.values());
     CHECK(x->vertices.values() == y->vertices.values());
     CHECK(x->joints.values() == y->joints.values());
@@ -202,7 +227,7 @@ TEST_CASE("overrides, cancellation and bad options") {
   CHECK(g->frames == 5);
   CHECK(g->left.present);
   CHECK(g->right.present);
-  CHECK(g->right.params.values() == g->right.coarse.values());
+  CHECK(g->right.refined.values() == g->right.coarse.values());
   CHECK(g->right.vertices.shape() == t2h::Shape{5, 778, 3});
 
   std::atomic<int> calls{0};

@@ -68,6 +68,7 @@ val hand_value(const t2h::HandMotion& hand) {
   if (!hand.present) return val::null();
   val out = val::object();
   out.set("params", js_copy("Float32Array", hand.params.data(), hand.params.values().size()));
+  out.set("refined", js_copy("Float32Array", hand.refined.data(), hand.refined.values().size()));
   out.set("coarse", js_copy("Float32Array", hand.coarse.data(), hand.coarse.values().size()));
   out.set("vertices", js_copy("Float32Array", hand.vertices.data(), hand.vertices.values().size()));
   out.set("joints", js_copy("Float32Array", hand.joints.data(), hand.joints.values().size()));
@@ -106,6 +107,7 @@ class WasmGeneration {
     timings.set("diffusion", g.timings.diffusion);
     timings.set("hands", g.timings.hands);
     timings.set("refiner", g.timings.refiner);
+    timings.set("settle", g.timings.settle);
     timings.set("total", g.timings.total);
     out.set("timings", timings);
     return out;
@@ -186,7 +188,7 @@ class WasmModel {
 
   // `o` is index.js's checked options: text, objectName, vertices/triangles/top (typed
   // arrays or null), seed (decimal string), frames, hand ("" = from the text), steps,
-  // sampler, ddimEta, guidance, refine, threads (1 … the module's workers + 1; index.js
+  // sampler, ddimEta, guidance, refine, settle, threads (1 … the module's workers + 1; index.js
   // caps it), progress (a function returning true to go on).
   val generate(const val& o, WasmGeneration& out) const {
     out = WasmGeneration();
@@ -217,6 +219,7 @@ class WasmModel {
     options.ddim_eta = o["ddimEta"].as<float>();
     options.guidance = o["guidance"].as<float>();
     options.refine = o["refine"].as<bool>();
+    options.settle = o["settle"].as<bool>();
     // The single-threaded build starts no thread whatever this says (T2H_NO_THREADS).
     options.threads = o["threads"].as<int>();
     const val progress = o["progress"];

@@ -61,6 +61,7 @@ test('a generation in WebAssembly equals the native build\'s (same seed)', (t) =
     assert.equal(g[side] !== null, native[side] !== undefined, `${side} hand present`);
     if (!g[side]) continue;
     diffs[`${side} params`] = maxDifference(native[side].params, g[side].params);
+    diffs[`${side} refined`] = maxDifference(native[side].refined, g[side].refined);
     diffs[`${side} coarse`] = maxDifference(native[side].coarse, g[side].coarse);
     diffs[`${side} joints`] = maxDifference(native[side].joints, g[side].joints);
     assert.equal(g[side].vertices.length, g.frames * g[side].vertexCount * 3);
@@ -79,7 +80,7 @@ function arrays(g) {
     'contact.contact': g.contact.contact, textFeature: g.textFeature };
   for (const side of ['left', 'right']) {
     if (!g[side]) continue;
-    for (const key of ['params', 'coarse', 'vertices', 'joints']) out[`${side}.${key}`] = g[side][key];
+    for (const key of ['params', 'refined', 'coarse', 'vertices', 'joints']) out[`${side}.${key}`] = g[side][key];
   }
   return out;
 }
@@ -208,6 +209,7 @@ test('hostile input: detached buffers, lone surrogates, numbers out of range, wr
   assert.throws(() => model.generate(withMesh({ vertices: new Float32Array(4) })), /whole triples/);
   assert.throws(() => model.generate({ ...request, steps: '10' }), /options.steps must be an integer, got 10/);
   assert.throws(() => model.generate({ ...request, refine: 1 }), /options.refine must be a boolean, got number/);
+  assert.throws(() => model.generate({ ...request, settle: 'no' }), /options.settle must be a boolean, got string/);
   assert.throws(() => model.generate({ ...request, onProgress: 'yes' }), /options.onProgress must be a function, got string/);
   assert.throws(() => model.handFaces('x'), fails('invalid argument', /'right' or 'left', got 'x'/));
   assert.throws(() => model.objectMesh(5), /objectMesh\(\) takes a name, got number/);

@@ -7,8 +7,9 @@
 The object of an item is passed as the catalogue name whose mesh is the item's mesh when
 the weight file has one (it keeps an articulated object's lid labels), else as an OBJ
 written from the split's object table (exact float32 vertices; no lid labels: the CLI
-reads none from a mesh file). One run gives both the refined hands ("params") and the
-sampler's ("coarse", what --no-refine would give: the refiner draws no random numbers).
+reads none from a mesh file). One run gives the output hands ("params": refined, then
+settled), the refiner's ("refined", what --no-settle would give) and the sampler's
+("coarse", what --no-refine --no-settle would give: neither stage draws random numbers).
 """
 
 import collections

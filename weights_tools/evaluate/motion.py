@@ -2,7 +2,7 @@
 
     seq = from_dataset(data, i, hands)                        # a held-out ground truth
     gen = read_generation("out.json")                         # the CLI's --json
-    seq = from_generation(gen, hands, "direct", data, i)      # its refined hands
+    seq = from_generation(gen, hands, "direct", data, i)      # its output hands (refined, settled)
     seq = from_generation(gen, hands, "direct", data, i, key="coarse")   # before the refiner
 
 Both give a ``synth.interactions.Sequence`` (rotations, wrists, object pose in the direct
@@ -90,7 +90,8 @@ def read_generation(path):
 
 def from_generation(gen, hands, rotation, data, i, key="params"):
     """A generation (``read_generation``) for held-out item ``i`` as a Sequence: ``key``
-    "params" (refined) or "coarse" (the sampler's, what --no-refine gives). The refined
+    "params" (the output: refined, then settled), "refined" (the refiner's, what --no-settle
+    gives) or "coarse" (the sampler's, what --no-refine --no-settle gives). The output
     hands' joints must equal the JSON's (our hand layer is the CLI's)."""
     x_hands = {side: np.asarray(gen[side][key], dtype=np.float64) for side, _, _ in SIDES if side in gen}
     seq = _sequence(data, i, np.asarray(gen["object"]["params"], dtype=np.float64), x_hands, hands, rotation, {})

@@ -5,8 +5,10 @@
     report["targets"] = targets(report)
     print(format_table(report))
 
-Rows: "ground_truth" (the held-out sequences themselves), "refined" (the CLI's output)
-and "coarse" (the same runs before the refiner, as --no-refine gives them).
+Rows: "ground_truth" (the held-out sequences themselves), "settled" (the CLI's output:
+refined, then settled by include/text2hoi/settle.hpp, which is not the release's), "refined"
+(the same runs' refiner output, as --no-settle gives it: the release's pipeline) and
+"coarse" (before the refiner, as --no-refine --no-settle gives them).
 """
 
 import numpy as np
@@ -15,7 +17,8 @@ from . import classifier, denoising, physical, text_metrics
 
 __all__ = ["ROWS", "text_row", "classifier_row", "targets", "format_table"]
 
-ROWS = (("ground_truth", "ground truth"), ("refined", "with refiner"), ("coarse", "w/o refiner"))
+ROWS = (("ground_truth", "ground truth"), ("settled", "settled"), ("refined", "with refiner"),
+        ("coarse", "w/o refiner"))
 
 
 def text_row(data, predictions, catalogue):
@@ -52,11 +55,11 @@ def targets(report):
     t, p = report["text"], report["physical"]
     rows = [("hand type accuracy", t["hand_type_accuracy"], ">= 0.97", t["hand_type_accuracy"] >= 0.97),
             ("object lookup accuracy", t["object_lookup_accuracy"], ">= 0.95", t["object_lookup_accuracy"] >= 0.95)]
-    if "refined" in p:
-        r, c = p["refined"]["realism"], p["coarse"]["realism"]
-        rows += [("realism with refiner", r, ">= 0.90 and > w/o refiner", r >= 0.90 and r > c),
-                 ("mean penetration with refiner (mm)", p["refined"]["penetration_mean_mm"], "< 3",
-                  p["refined"]["penetration_mean_mm"] < 3)]
+    if "settled" in p:  # the CLI's output: refiner, then settling
+        r, c = p["settled"]["realism"], p["coarse"]["realism"]
+        rows += [("realism of the output (refined+settled)", r, ">= 0.90 and > w/o refiner", r >= 0.90 and r > c),
+                 ("mean penetration of the output (mm)", p["settled"]["penetration_mean_mm"], "< 3",
+                  p["settled"]["penetration_mean_mm"] < 3)]
     return [{"name": n, "value": v, "target": g, "met": bool(m)} for n, v, g, m in rows]
 
 
@@ -109,7 +112,7 @@ def format_table(report):
     out += [f"  {label:14}" + _cells(c[key], columns) for key, label in (("ground_truth_all", "ground truth*"),) + ROWS
             if key in c]
     out += ["", "Targets (issue #4)"]
-    out += [f"  {'met ' if r['met'] else 'MISS'}  {r['name']:36} {r['value']:.3f}   target {r['target']}"
+    out += [f"  {'met ' if r['met'] else 'MISS'}  {r['name']:40} {r['value']:.3f}   target {r['target']}"
             for r in report["targets"]]
     out += ["", "Timing: " + ", ".join(f"{k} {v:.1f} s" for k, v in report["timing_s"].items())]
     out += [f"Note: {n}" for n in report["notes"]]
