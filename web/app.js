@@ -200,7 +200,7 @@ const replies = {
   },
   progress({ done, total }) {
     ui.progress.value = done / total;
-    status(`Diffusion step ${done} of ${total}…`);
+    status(done < total ? `Diffusion step ${done} of ${total}…` : 'Refining and settling the hands…');
   },
   async result({ glb, summary }) {
     lastGlb = glb;

@@ -38,11 +38,13 @@
 //    about the best. The kept turns are smoothed over frames (σ = smooth_frames / 2);
 //    joints whose turns are all 0 keep their vectors as they are.
 // 4. One more translation pass (2).
-// Flexion axes, from the rest joints J (MANO's order) of the layer: forward f = J4 − J0,
+// Flexion axes, from the joints J (MANO's order) of the layer at identity rotations (the
+// rest pose; with a mean pose, unless flat_hand_mean, that pose, and the turns then act
+// before the mean is added, as the hand vectors' rotations do): forward f = J4 − J0,
 // lateral l = J1 − J7 made normal to f, palm normal p = s·(l × f) with s = +1 for the
-// right hand and −1 for the left (forward and palm normal also give the thumb base's
-// opposition axis −s·f and adduction axis p); finger k's axis = unit(bone × p), the bone from its
-// first joint to its second; the thumb's turns its bone J14 − J13 towards a point in
+// right hand and −1 for the left (they also give the thumb base's opposition axis −s·f
+// and adduction axis p); finger k's axis = unit(bone × p), the bone from its first
+// joint to its second; the thumb's turns its bone J14 − J13 towards a point in
 // front of the palm (palm centre J0 + 0.55·(mean of J1, J4, J7, J10 − J0), + 4.5 cm
 // along p, + 2 cm along f).
 //
