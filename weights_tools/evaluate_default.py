@@ -9,8 +9,10 @@ modules: exact, no diffusion); for the first --count items one ``text2hoi genera
 each (seed --seed + item; --mm-prompts of them with --mm-seeds seeds in all for
 multimodality), read back from its JSON: physical metrics with and without the refiner
 and on the ground truth, and the motion classifier's metrics (trained on the train split
-on first use, cached in --cache). weights_tools/evaluate/ defines every number; the
-table's footer repeats the definitions.
+on first use, cached in --cache); and the directed passes of evaluate/handover.py
+(--pass-seeds seeds each, 0 = none): does the object go the way the prompt names and
+change hands, against the first held-out passes. weights_tools/evaluate/ defines every
+number; the table's footer repeats the definitions.
 """
 
 import argparse
@@ -27,7 +29,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import t2h_gguf  # noqa: E402
-from evaluate import classifier, denoising, generate, motion, physical, table, text_metrics  # noqa: E402
+from evaluate import classifier, denoising, generate, handover, motion, physical, table, text_metrics  # noqa: E402
 from reference import load  # noqa: E402
 from synth import dataset, hand as handlib, objects  # noqa: E402
 from train import data as datalib, text_encoder  # noqa: E402
@@ -49,6 +51,24 @@ def _json_safe(x):
     return None if isinstance(x, float) and np.isnan(x) else x
 
 
+def _item_object(heldout, i):
+    """synth.objects' model of held-out item i's object (SystemExit when the split's mesh is not it)."""
+    obj = objects.make(str(heldout.a["category"][i]), int(heldout.a["size"][i]))
+    if not np.allclose(heldout.object_mesh(int(heldout.a["object_index"][i]))[0], obj.vertices, atol=1e-6):
+        raise SystemExit(f"{obj.name}: the split's mesh is not synth.objects' any more: regenerate the data")
+    return obj
+
+
+def _catalogue_object(catalogue, name, category):
+    """synth.objects' model of the weight file's catalogue object ``name`` (one of the category's sizes)."""
+    for size in range(objects.NUM_SIZES):
+        obj = objects.make(category, size)
+        if name in catalogue and catalogue[name].shape == obj.vertices.shape and np.allclose(catalogue[name], obj.vertices,
+                                                                                             atol=1e-6):
+            return obj
+    raise SystemExit(f"the weight file's catalogue has no '{name}' that is a size of synth.objects' {category}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--weights", required=True, help="the weight file to evaluate")
@@ -62,6 +82,8 @@ def main(argv=None):
     ap.add_argument("--processes", type=int, default=2, help="CLI runs at once (default 2)")
     ap.add_argument("--mm-prompts", type=int, default=2, help="items generated with several seeds (default 2)")
     ap.add_argument("--mm-seeds", type=int, default=3, help="seeds per multimodality item (default 3)")
+    ap.add_argument("--pass-seeds", type=int, default=2, help="seeds of each directed pass prompt (evaluate/handover.py; "
+                    "default 2, 0 = none)")
     ap.add_argument("--cache", default="/tmp/t2h_eval", help="where the motion classifier is cached")
     ap.add_argument("--work", default=None, help="keep the CLI's JSON files here (default: a temporary directory)")
     ap.add_argument("--json", default=None, help="also write the numbers to this file")
@@ -104,6 +126,9 @@ def main(argv=None):
         runs = {(i, m): generate.Run(str(heldout.a["text"][i]), objs.argument(int(heldout.a["object_index"][i])),
                                      args.seed + m * len(heldout) + i, path(i, m))
                 for i in items for m in range(args.mm_seeds if i in mm_items else 1)}
+        passes = handover.directed_passes()
+        runs.update({("pass", j, m): generate.Run(text, name, args.seed + m, os.path.join(work, f"pass{j:02d}_seed{m}.json"))
+                     for j, (text, name, _, _) in enumerate(passes) for m in range(args.pass_seeds)})
         t = time.time()
         options = ["--steps", str(args.steps)] if args.steps else []
         options += ["--sampler", args.sampler] if args.sampler else []
@@ -117,28 +142,40 @@ def main(argv=None):
     t = time.time()
     frames = {key: [] for key, _ in table.ROWS}
     feats = {key: [] for key, _ in table.ROWS}
-    groups = {"settled": [], "refined": [], "coarse": []}  # multimodality: per prompt, the features of each seed
     hands_key = {"settled": "params", "refined": "refined", "coarse": "coarse"}  # the JSON's final, refined, sampler hands
+    groups = {row: [] for row in hands_key}  # multimodality: per prompt, the features of each seed
     agree = 0
     for i in items:
         gen = gens[i, 0]
         agree += (gen["hand_type"], gen["frames"]) == (predictions[i][0], predictions[i][2])
-        k = int(heldout.a["object_index"][i])
-        obj = objects.make(str(heldout.a["category"][i]), int(heldout.a["size"][i]))
-        if not np.allclose(heldout.object_mesh(k)[0], obj.vertices, atol=1e-6):
-            raise SystemExit(f"{obj.name}: the split's mesh is not synth.objects' any more: regenerate the data")
+        obj = _item_object(heldout, i)
         points, top = heldout.object_points(i)
-        seqs = {row: motion.from_generation(gen, hands, rotation, heldout, i, key) for row, key in hands_key.items()}
+        names = motion.labels(heldout, i)
+        seqs = {row: motion.from_generation(gen, hands, rotation, names, key) for row, key in hands_key.items()}
         seqs["ground_truth"] = motion.from_dataset(heldout, i, hands)
         for key, seq in seqs.items():
             frames[key].append(physical.sequence_frames(seq, obj, hands, points, top, fps))
             feats[key].append(classifier.features(seq, hands))
         if i in mm_items:
             for row, key in hands_key.items():
-                groups[row].append([classifier.features(motion.from_generation(gens[i, m], hands, rotation, heldout, i,
+                groups[row].append([classifier.features(motion.from_generation(gens[i, m], hands, rotation, names,
                                                                                key), hands)
                                     for m in range(args.mm_seeds)])
     timing["metrics"] = time.time() - t
+
+    t = time.time()
+    pass_rows = {}
+    if args.pass_seeds:
+        pass_items = np.flatnonzero(heldout.a["verb"] == "pass")[:len(passes) * args.pass_seeds]
+        pass_rows["ground_truth"] = [handover.read(motion.from_dataset(heldout, i, hands), _item_object(heldout, i),
+                                                   hands, str(heldout.a["first_hand"][i])) for i in pass_items]
+        for j, (_, name, category, first) in enumerate(passes):
+            obj = _catalogue_object(dict(objs.catalogue), name, category)
+            for m in range(args.pass_seeds):
+                for row, key in hands_key.items():
+                    seq = motion.from_generation(gens["pass", j, m], hands, rotation, ("pass", category, obj.size), key)
+                    pass_rows.setdefault(row, []).append(handover.read(seq, obj, hands, first))
+    timing["passes"] = time.time() - t
 
     t = time.time()
     model, model_path = classifier.load_or_train(os.path.join(args.data, "train.npz"), hands, digest, args.cache,
@@ -164,6 +201,8 @@ def main(argv=None):
         "text": table.text_row(heldout, predictions, stages.object_names),
         "physical": {key: physical.summarize(frames[key]) for key, _ in table.ROWS if frames[key]},
         "denoiser": denoiser,
+        "passes": dict({row: handover.summarize(r) for row, r in pass_rows.items()}, seeds=args.pass_seeds,
+                       timelines={row: [r["timeline"] for r in rs] for row, rs in pass_rows.items()}) if pass_rows else None,
         "classifier": dict(rows, file=model_path), "timing_s": timing, "notes": notes}
     report["targets"] = table.targets(report)
     print(table.format_table(report))

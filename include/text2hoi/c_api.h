@@ -179,7 +179,7 @@ t2h_status_code t2h_generation_get_info(const t2h_generation* generation, t2h_ge
 // The arrays of a generation (float32, row-major, frames first). V = hand vertices,
 // J = hand joints (MANO 16 + 5 fingertips = 21), N = object points (1024).
 typedef enum t2h_array {
-  T2H_ARRAY_RIGHT_PARAMS = 0,     // [frames, 3 + 6·16] hand vectors after the refiner
+  T2H_ARRAY_RIGHT_PARAMS = 0,     // [frames, 3 + 6·16] the output's hand vectors (settled, settle.hpp)
   T2H_ARRAY_RIGHT_COARSE = 1,     // [frames, 3 + 6·16] the sampler's, before the refiner
   T2H_ARRAY_RIGHT_VERTICES = 2,   // [frames, V, 3] metres
   T2H_ARRAY_RIGHT_JOINTS = 3,     // [frames, J, 3] metres
@@ -191,7 +191,9 @@ typedef enum t2h_array {
   T2H_ARRAY_OBJECT_POINTS = 9,    // [N, 3] the sampled object points, object frame, metres
   T2H_ARRAY_CONTACT_PROBABILITY = 10,  // [N]
   T2H_ARRAY_CONTACT = 11,         // [N] 1 = contact, 0 = none
-  T2H_ARRAY_TEXT_FEATURE = 12     // [embed_dim] CLIP's text feature c_text
+  T2H_ARRAY_TEXT_FEATURE = 12,    // [embed_dim] CLIP's text feature c_text
+  T2H_ARRAY_RIGHT_REFINED = 13,   // [frames, 3 + 6·16] the refiner's, before settling
+  T2H_ARRAY_LEFT_REFINED = 14
 } t2h_array;
 
 typedef struct t2h_shape {
@@ -393,24 +395,25 @@ constexpr const char* c_array_names[] = {
     "T2H_ARRAY_RIGHT_PARAMS", "T2H_ARRAY_RIGHT_COARSE", "T2H_ARRAY_RIGHT_VERTICES", "T2H_ARRAY_RIGHT_JOINTS",
     "T2H_ARRAY_LEFT_PARAMS",  "T2H_ARRAY_LEFT_COARSE",  "T2H_ARRAY_LEFT_VERTICES",  "T2H_ARRAY_LEFT_JOINTS",
     "T2H_ARRAY_OBJECT_PARAMS", "T2H_ARRAY_OBJECT_POINTS", "T2H_ARRAY_CONTACT_PROBABILITY", "T2H_ARRAY_CONTACT",
-    "T2H_ARRAY_TEXT_FEATURE"};
+    "T2H_ARRAY_TEXT_FEATURE", "T2H_ARRAY_RIGHT_REFINED", "T2H_ARRAY_LEFT_REFINED"};
 
 // The tensor behind `which`, or why there is none.
 inline CStatus c_array(const char* function, const t2h_generation* generation, const t2h_array& field, const Tensor*& out) {
   if (!generation) return c_null(function, "generation");
   const long long index = c_enum_value(field);
-  if (index < 0 || index > T2H_ARRAY_TEXT_FEATURE)
+  if (index < 0 || index > T2H_ARRAY_LEFT_REFINED)
     return CStatus(T2H_INVALID_ARGUMENT, std::string(function) + ": there is no array " + std::to_string(index));
   const t2h_array which = static_cast<t2h_array>(index);
   const Generation& g = generation->result;
-  if (which <= T2H_ARRAY_LEFT_JOINTS) {
-    const bool right = which <= T2H_ARRAY_RIGHT_JOINTS;
+  const bool refined = which >= T2H_ARRAY_RIGHT_REFINED;
+  if (which <= T2H_ARRAY_LEFT_JOINTS || refined) {
+    const bool right = refined ? which == T2H_ARRAY_RIGHT_REFINED : which <= T2H_ARRAY_RIGHT_JOINTS;
     const HandMotion& hand = right ? g.right : g.left;
     if (!hand.present)
       return CStatus(T2H_NOT_FOUND, std::string(function) + ": " + c_array_names[which] + ": the generation has no " +
                                         (right ? "right" : "left") + " hand (its hand type is " + hand_type_name(g.hand_type) + ")");
     const Tensor* parts[4] = {&hand.params, &hand.coarse, &hand.vertices, &hand.joints};
-    out = parts[index % 4];
+    out = refined ? &hand.refined : parts[index % 4];
     return {};
   }
   const Tensor* rest[] = {&g.object_params, &g.object_points, &g.contact_probability, &g.contact, &g.text_feature};

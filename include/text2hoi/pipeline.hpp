@@ -473,7 +473,7 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
 
   // Settling (its time 0 when off).
   for (int h = 0; h < 2; ++h)
-    if (present[h]) hands[h]->params = Tensor(Shape{L, H}, hands[h]->refined.data());
+    if (present[h]) hands[h]->params = hands[h]->refined;
   if (options.settle) {
     t0 = clock::now();
     Result<ObjectSurface> surface = ObjectSurface::build(*mesh, vertex_top);

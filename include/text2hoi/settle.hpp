@@ -64,7 +64,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <map>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -250,28 +250,40 @@ struct ObjectSurface::Part {
   void build() {
     const size_t nf = triangles.size();
     std::vector<Vec3d> vertex_normal(vertices.size(), Vec3d{0, 0, 0}), centre(nf);
-    std::map<std::pair<uint32_t, uint32_t>, Vec3d> edge_normal;
+    // (undirected edge, triangle, side) for every side, sorted: a run of one edge lists its
+    // triangles in order, so its face normals are summed in the order a map of edges would
+    // sum them, at a sort's cost (a million triangles in well under a second).
+    struct EdgeSide {
+      uint64_t edge;
+      uint32_t triangle, side;
+      bool operator<(const EdgeSide& o) const { return std::tie(edge, triangle, side) < std::tie(o.edge, o.triangle, o.side); }
+    };
+    std::vector<EdgeSide> sides;
+    sides.reserve(3 * nf);
     normals.assign(nf, {});
     for (size_t t = 0; t < nf; ++t) {
       const auto& tri = triangles[t];
       const Vec3d face = detail::unit(detail::cross(detail::sub(vertices[tri[1]], vertices[tri[0]]), detail::sub(vertices[tri[2]], vertices[tri[0]])));
       normals[t][0] = face;
-      for (int k = 0; k < 3; ++k) {
+      for (uint32_t k = 0; k < 3; ++k) {
         const uint32_t a = tri[k], b = tri[(k + 1) % 3], c = tri[(k + 2) % 3];
         const Vec3d e1 = detail::unit(detail::sub(vertices[b], vertices[a])), e2 = detail::unit(detail::sub(vertices[c], vertices[a]));
         const double angle = std::acos(std::clamp(detail::dot(e1, e2), -1.0, 1.0));
         for (int d = 0; d < 3; ++d) vertex_normal[a][d] += angle * face[d];
-        Vec3d& e = edge_normal[{std::min(a, b), std::max(a, b)}];
-        for (int d = 0; d < 3; ++d) e[d] += face[d];
+        sides.push_back({uint64_t(std::min(a, b)) << 32 | std::max(a, b), static_cast<uint32_t>(t), k});
       }
       for (int d = 0; d < 3; ++d) centre[t][d] = (vertices[tri[0]][d] + vertices[tri[1]][d] + vertices[tri[2]][d]) / 3;
     }
+    std::sort(sides.begin(), sides.end());
+    for (size_t first = 0, last = 0; first < sides.size(); first = last) {
+      Vec3d sum{0, 0, 0};
+      for (last = first; last < sides.size() && sides[last].edge == sides[first].edge; ++last)
+        for (int d = 0; d < 3; ++d) sum[d] += normals[sides[last].triangle][0][d];
+      const Vec3d edge_normal = detail::unit(sum);
+      for (size_t i = first; i < last; ++i) normals[sides[i].triangle][4 + sides[i].side] = edge_normal;
+    }
     for (size_t t = 0; t < nf; ++t)
-      for (int k = 0; k < 3; ++k) {
-        const uint32_t a = triangles[t][k], b = triangles[t][(k + 1) % 3];
-        normals[t][1 + k] = detail::unit(vertex_normal[a]);
-        normals[t][4 + k] = detail::unit(edge_normal[{std::min(a, b), std::max(a, b)}]);
-      }
+      for (int k = 0; k < 3; ++k) normals[t][1 + k] = detail::unit(vertex_normal[triangles[t][k]]);
     order.resize(nf);
     for (size_t t = 0; t < nf; ++t) order[t] = static_cast<uint32_t>(t);
     nodes.clear();
@@ -366,13 +378,13 @@ inline double ObjectSurface::distance(const Vec3d& p, double angle, double cutof
   double best = cutoff;
   for (size_t k = 0; k < parts_.size(); ++k) {
     const bool top = parts_[k].top;
-    const double c = std::cos(angle), s = std::sin(angle);
-    const Vec3d q = detail::in_part(p, top, angle);
+    const double c = top ? std::cos(angle) : 1.0, s = top ? std::sin(angle) : 0.0;
+    const Vec3d q{c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]};  // detail::in_part
     Vec3d dir{};
     const double d = parts_[k].distance(q, cutoff, &dir);
     if (d < best) {
       best = d;
-      if (away) *away = top ? Vec3d{c * dir[0] + s * dir[1], c * dir[1] - s * dir[0], dir[2]} : dir;
+      if (away) *away = {c * dir[0] + s * dir[1], c * dir[1] - s * dir[0], dir[2]};  // back to the object's frame
     }
   }
   return best;

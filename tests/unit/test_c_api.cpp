@@ -14,6 +14,7 @@
 #include <new>
 #include <thread>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -72,19 +73,22 @@ void check_same(const t2h_generation* c, t2h::Generation cpp, const t2h::ObjectI
   CHECK(info.frames == cpp.frames);
   CHECK(info.fps == 30);
   CHECK(info.timings.total >= info.timings.diffusion);
-  const std::pair<t2h_array, const t2h::HandMotion*> hands[] = {{T2H_ARRAY_RIGHT_PARAMS, &cpp.right}, {T2H_ARRAY_LEFT_PARAMS, &cpp.left}};
+  const std::tuple<t2h_array, t2h_array, const t2h::HandMotion*> hands[] = {
+      {T2H_ARRAY_RIGHT_PARAMS, T2H_ARRAY_RIGHT_REFINED, &cpp.right}, {T2H_ARRAY_LEFT_PARAMS, T2H_ARRAY_LEFT_REFINED, &cpp.left}};
   std::vector<std::pair<int, const t2h::Tensor*>> arrays = {{T2H_ARRAY_OBJECT_PARAMS, &cpp.object_params},
                                                             {T2H_ARRAY_OBJECT_POINTS, &cpp.object_points},
                                                             {T2H_ARRAY_CONTACT_PROBABILITY, &cpp.contact_probability},
                                                             {T2H_ARRAY_CONTACT, &cpp.contact},
                                                             {T2H_ARRAY_TEXT_FEATURE, &cpp.text_feature}};
-  for (const auto& [first, motion] : hands) {
+  for (const auto& [first, refined, motion] : hands) {
     if (!motion->present) {
       for (int k = 0; k < 4; ++k) CHECK(t2h_generation_array(c, t2h_array(first + k), nullptr, nullptr, nullptr) == T2H_NOT_FOUND);
+      CHECK(t2h_generation_array(c, refined, nullptr, nullptr, nullptr) == T2H_NOT_FOUND);
       continue;
     }
     const t2h::Tensor* parts[4] = {&motion->params, &motion->coarse, &motion->vertices, &motion->joints};
     for (int k = 0; k < 4; ++k) arrays.emplace_back(first + k, parts[k]);
+    arrays.emplace_back(refined, &motion->refined);
   }
   for (const auto& array : arrays) {
     const int which = array.first;
@@ -337,8 +341,8 @@ TEST_CASE("bad options, unknown objects and absent hands") {
   CHECK(t2h_generation_copy(g, T2H_ARRAY_LEFT_JOINTS, nullptr, 0, &count, &err) == T2H_NOT_FOUND);
   CHECK(std::string(err.message) ==
         "t2h_generation_copy: T2H_ARRAY_LEFT_JOINTS: the generation has no left hand (its hand type is right)");
-  CHECK(t2h_generation_array(g, t2h_array(13), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
-  CHECK(std::string(err.message) == "t2h_generation_array: there is no array 13");
+  CHECK(t2h_generation_array(g, t2h_array(15), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
+  CHECK(std::string(err.message) == "t2h_generation_array: there is no array 15");
   t2h_generation_free(g);
 }
 

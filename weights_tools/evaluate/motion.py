@@ -2,8 +2,8 @@
 
     seq = from_dataset(data, i, hands)                        # a held-out ground truth
     gen = read_generation("out.json")                         # the CLI's --json
-    seq = from_generation(gen, hands, "direct", data, i)      # its output hands (refined, settled)
-    seq = from_generation(gen, hands, "direct", data, i, key="coarse")   # before the refiner
+    seq = from_generation(gen, hands, "direct", labels(data, i))   # its output hands (refined, settled)
+    seq = from_generation(gen, hands, "direct", labels(data, i), key="coarse")   # before the refiner
 
 Both give a ``synth.interactions.Sequence`` (rotations, wrists, object pose in the direct
 form p' = R p + t, lid angle), so ``synth.quality`` and ``synth.hand`` compute on them as
@@ -23,7 +23,8 @@ from reference.refiner import rot6d_to_rotmat
 from synth import hand as handlib
 from synth import interactions
 
-__all__ = ["decode_hand", "decode_object", "from_dataset", "read_generation", "from_generation", "JOINT_TOLERANCE"]
+__all__ = ["decode_hand", "decode_object", "labels", "from_dataset", "read_generation", "from_generation",
+           "JOINT_TOLERANCE"]
 
 JOINT_TOLERANCE = 1e-4  # m: our hand layer against the joints the CLI wrote (float32 there)
 SIDES = (("left", "x_lhand", "lhand"), ("right", "x_rhand", "rhand"))
@@ -56,16 +57,22 @@ def decode_object(x, rotation):
     return rot, x[:, :3], angle
 
 
-def _sequence(data, i, x_obj, x_hands, hands, rotation, holding):
+def labels(data, i):
+    """(verb, category, size) of item ``i`` of a loaded split: what a Sequence is named by."""
     a = data.a
+    return str(a["verb"][i]), str(a["category"][i]), int(a["size"][i])
+
+
+def _sequence(names, x_obj, x_hands, hands, rotation, holding):
     obj_rot, obj_t, angle = decode_object(x_obj, rotation)
     rot, wrist = {}, {}
     for side, x in x_hands.items():
         rot[side], wrist[side] = decode_hand(hands[side], x)
     present = tuple(s for s in ("right", "left") if s in x_hands)
     hand_type = "both" if len(present) == 2 else present[0]
-    seq = interactions.Sequence(str(a["verb"][i]), hand_type, str(a["category"][i]), int(a["size"][i]), len(obj_t),
-                                obj_rot, obj_t, angle, rot, wrist, holding, {})
+    verb, category, size = names
+    seq = interactions.Sequence(verb, hand_type, category, size, len(obj_t), obj_rot, obj_t, angle, rot, wrist, holding,
+                                {})
     seq.x_obj = np.asarray(x_obj, dtype=np.float64)
     seq.x_hand = {s: np.asarray(x, dtype=np.float64) for s, x in x_hands.items()}
     return seq
@@ -79,7 +86,7 @@ def from_dataset(data, i, hands):
         if x is not None:
             x_hands[side] = x
             holding[side] = data.holding(i, short)
-    return _sequence(data, i, data.frames(i, "x_obj"), x_hands, hands, data.meta["object_rotation"], holding)
+    return _sequence(labels(data, i), data.frames(i, "x_obj"), x_hands, hands, data.meta["object_rotation"], holding)
 
 
 def read_generation(path):
@@ -88,13 +95,14 @@ def read_generation(path):
         return json.load(f)
 
 
-def from_generation(gen, hands, rotation, data, i, key="params"):
-    """A generation (``read_generation``) for held-out item ``i`` as a Sequence: ``key``
+def from_generation(gen, hands, rotation, names, key="params"):
+    """A generation (``read_generation``) as a Sequence named by ``names`` ((verb, category,
+    size), e.g. ``labels`` of the held-out item it was generated for): ``key``
     "params" (the output: refined, then settled), "refined" (the refiner's, what --no-settle
     gives) or "coarse" (the sampler's, what --no-refine --no-settle gives). The output
     hands' joints must equal the JSON's (our hand layer is the CLI's)."""
     x_hands = {side: np.asarray(gen[side][key], dtype=np.float64) for side, _, _ in SIDES if side in gen}
-    seq = _sequence(data, i, np.asarray(gen["object"]["params"], dtype=np.float64), x_hands, hands, rotation, {})
+    seq = _sequence(names, np.asarray(gen["object"]["params"], dtype=np.float64), x_hands, hands, rotation, {})
     if key == "params":
         for side in x_hands:
             _, joints = hands[side].forward(seq.rot[side], seq.wrist[side], vertices=np.zeros(0, dtype=np.int64))

@@ -13,7 +13,7 @@ refined, then settled by include/text2hoi/settle.hpp, which is not the release's
 
 import numpy as np
 
-from . import classifier, denoising, physical, text_metrics
+from . import classifier, denoising, handover, physical, text_metrics
 
 __all__ = ["ROWS", "text_row", "classifier_row", "targets", "format_table"]
 
@@ -111,6 +111,13 @@ def format_table(report):
             f"{'multimodality':>14}"]
     out += [f"  {label:14}" + _cells(c[key], columns) for key, label in (("ground_truth_all", "ground truth*"),) + ROWS
             if key in c]
+    if report.get("passes"):
+        h = report["passes"]
+        out += ["", f"Directed passes ({', '.join(n for n, _ in handover.PASSED)}, both ways, {h['seeds']} seeds each; "
+                f"ground truth: the first {h['ground_truth']['sequences']} held-out passes)",
+                f"  {'':14}{'named way':>10}{'handed over':>12}"]
+        out += [f"  {label:14}{h[key]['named_way']:>5} / {h[key]['sequences']:<2}{h[key]['handed_over']:>7} / "
+                f"{h[key]['sequences']:<2}" for key, label in ROWS if key in h]
     out += ["", "Targets (issue #4)"]
     out += [f"  {'met ' if r['met'] else 'MISS'}  {r['name']:40} {r['value']:.3f}   target {r['target']}"
             for r in report["targets"]]
@@ -133,5 +140,9 @@ def format_table(report):
             "    ground truth (the ground-truth row: the evaluated items against all); diversity over "
             f"{classifier.DIVERSITY_PAIRS} random pairs",
             "    (all when fewer); multimodality: mean pairwise distance of one prompt's seeds; "
-            "ground truth*: all held-out sequences"]
+            "ground truth*: all held-out sequences",
+            f"  directed passes: named way = the object moves > {handover.NAMED_WAY * 100:g} cm along x towards the "
+            "second hand; handed over = frames",
+            f"    only the first hand touches it (nearest vertex < {handover.TOUCH_GAP * 100:g} cm) and frames only the "
+            f"second does, >= {handover.MIN_FRAMES} each, the first's earlier"]
     return "\n".join(out)

@@ -81,7 +81,7 @@ def _nearest_on_triangles(p, a, b, c):
 
 class _Part:
     def __init__(self, vertices, triangles, top):
-        self.v, self.t, self.top = vertices, triangles, top
+        self.top = top
         a, b, c = (vertices[triangles[:, k]] for k in range(3))
         face = _unit(np.cross(b - a, c - a))
         vertex_normal = np.zeros_like(vertices)

@@ -24,7 +24,7 @@ sys.path.insert(0, HERE)
 
 import random_model  # noqa: E402
 import t2h_gguf  # noqa: E402
-from evaluate import classifier, denoising, motion, physical, table, text_metrics  # noqa: E402
+from evaluate import classifier, denoising, handover, motion, physical, table, text_metrics  # noqa: E402
 from reference.diffusion import Schedule  # noqa: E402
 from reference import pipeline  # noqa: E402
 from reference.clip_text import CLIPTextTower  # noqa: E402
@@ -195,6 +195,29 @@ class PhysicalTests(unittest.TestCase):
         np.testing.assert_array_equal(physical.frame_realism(depth, tips, hold), [True, False, False, True, True, True])
 
 
+class HandoverTests(unittest.TestCase):
+    def test_the_generators_pass_is_a_hand_over_the_named_way(self):
+        hands = _hands()
+        (spec, seq, _), = _generated(["pass"], ["both"], [0], objs=(("box", 0),))  # the right hand first
+        obj = objects.make("box", 0)
+        row = handover.read(seq, obj, hands, "right")
+        self.assertTrue(row["handed_over"], row["timeline"])
+        self.assertTrue(row["named_way"])
+        self.assertGreater(row["way_m"], 0.1)  # about 14 cm towards the left hand, and more from the right's side
+        self.assertEqual(len(row["timeline"]), seq.length)
+        self.assertIn("R", row["timeline"])
+        self.assertLess(row["timeline"].index("R"), row["timeline"].index("L"))
+        wrong = handover.read(seq, obj, hands, "left")  # read as a pass from the left hand: neither holds
+        self.assertFalse(wrong["handed_over"] or wrong["named_way"])
+        self.assertAlmostEqual(wrong["way_m"], -row["way_m"])
+        (_, lift, _), = _generated(["pick_up"], ["both"], [0], objs=(("box", 0),))
+        self.assertFalse(handover.read(lift, obj, hands, "right")["handed_over"])  # both hands hold together
+        self.assertEqual(handover.summarize([row, wrong]), {"sequences": 2, "named_way": 1, "handed_over": 1})
+        prompts = handover.directed_passes()
+        self.assertEqual(len(prompts), 2 * len(handover.PASSED))
+        self.assertIn(("Pass the mug from the left hand to the right hand.", "mug", "mug", "left"), prompts)
+
+
 class MotionTests(unittest.TestCase):
     def test_decoding_matches_the_generator(self):
         hands = _hands()
@@ -228,13 +251,13 @@ class MotionTests(unittest.TestCase):
                         '"right": %s}' % (seq.length, json.dumps(x_obj[:, :9].tolist()), json.dumps(body)))
             gen = motion.read_generation(path)
         self.assertEqual(gen["object_name"], "cylinder")
-        got = motion.from_generation(gen, hands, "transpose", data, 0)
+        got = motion.from_generation(gen, hands, "transpose", motion.labels(data, 0))
         np.testing.assert_allclose(got.obj_rot, seq.obj_rot, atol=1e-9)
         np.testing.assert_array_equal(got.angle, 0.0)
         gen["right"]["joints"] = (joints + 1e-3).tolist()
         with self.assertRaises(AssertionError):
-            motion.from_generation(gen, hands, "transpose", data, 0)
-        motion.from_generation(gen, hands, "transpose", data, 0, key="coarse")  # no joints to check
+            motion.from_generation(gen, hands, "transpose", motion.labels(data, 0))
+        motion.from_generation(gen, hands, "transpose", motion.labels(data, 0), key="coarse")  # no joints to check
 
 
 class TextTests(unittest.TestCase):
