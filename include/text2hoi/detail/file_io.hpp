@@ -85,7 +85,12 @@ inline Status write_file_atomically(const std::string& path, const void* data, s
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
 #endif
   if (!f) return Status(StatusCode::io_error, "cannot create a temporary file beside '" + path + "': " + errno_text());
-  const bool written = std::fwrite(data, 1, size, f) == size;
+  bool written = std::fwrite(data, 1, size, f) == size;
+#ifdef T2H_HAS_MMAP
+  // On the disk before the rename replaces the old file: a crash in between must leave
+  // the old file or the new one, never an empty one.
+  written = written && std::fflush(f) == 0 && ::fsync(::fileno(f)) == 0;
+#endif
   const bool closed = std::fclose(f) == 0;
   if (!written || !closed) {
     const std::string why = errno_text();
