@@ -252,7 +252,7 @@ struct ObjectSurface::Part {
     std::vector<Vec3d> vertex_normal(vertices.size(), Vec3d{0, 0, 0}), centre(nf);
     // (undirected edge, triangle, side) for every side, sorted: a run of one edge lists its
     // triangles in order, so its face normals are summed in the order a map of edges would
-    // sum them, at a sort's cost (a million triangles in well under a second).
+    // sum them, at a sort's cost (a 980k-triangle sphere's whole build: 2.6 s, 3.4 with a map).
     struct EdgeSide {
       uint64_t edge;
       uint32_t triangle, side;
