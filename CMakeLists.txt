@@ -13,6 +13,7 @@ option(T2H_BUILD_EXAMPLES "Build the command-line tool and the examples" ${T2H_T
 option(T2H_BUILD_BENCH "Build t2h_bench, the benchmark (bench/README.md)" ${T2H_TOP_LEVEL})
 option(T2H_BUILD_FUZZERS "Build the libFuzzer targets (clang)" OFF)
 option(T2H_SANITIZE "Build our programs with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(T2H_TSAN "Build our programs with ThreadSanitizer (data races of the thread pool)" OFF)
 option(T2H_AVX2 "Build our programs with AVX2 + FMA when this machine runs them (Eigen's fast kernels)" ON)
 option(T2H_AVX512 "Build our programs with AVX-512 when this machine runs it (Eigen's 16-wide kernels; implies T2H_AVX2)" ON)
 option(T2H_PARITY_TESTS "Tests that compare against PyTorch (need python3-torch)" ON)
@@ -64,6 +65,10 @@ endif()
 if(T2H_SANITIZE)
   target_compile_options(t2h_build_flags INTERFACE -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
   target_link_options(t2h_build_flags INTERFACE -fsanitize=address,undefined)
+endif()
+if(T2H_TSAN)
+  target_compile_options(t2h_build_flags INTERFACE -g -fsanitize=thread -fno-omit-frame-pointer)
+  target_link_options(t2h_build_flags INTERFACE -fsanitize=thread)
 endif()
 
 # install() + package config, so find_package(text2hoi) works from an installed prefix.

@@ -275,14 +275,16 @@ int generate(int argc, char** argv) {
 
   t2h::Result<std::vector<uint8_t>> glb = t2h::generation_glb(*model, *g, options.object);
   if (!glb) return fail(glb.status().message());
-  if (t2h::Status s = t2h::detail::write_file_atomically(out, glb->data(), glb->size(), force); !s) return fail(s.message());
-  std::fprintf(stderr, "wrote %s (%zu bytes)\n", out.c_str(), glb->size());
+  std::vector<t2h::detail::FileToWrite> files{{out, glb->data(), glb->size()}};
+  std::string doc;
   if (!json.empty()) {
     t2h::GenerationInfo info{text, options.seed, model->file().get_string("general.name").value()};
-    const std::string doc = t2h::generation_json(pipeline, *g, info);
-    if (t2h::Status s = t2h::detail::write_file_atomically(json, doc.data(), doc.size(), force); !s) return fail(s.message());
-    std::fprintf(stderr, "wrote %s (%zu bytes)\n", json.c_str(), doc.size());
+    doc = t2h::generation_json(pipeline, *g, info);
+    files.push_back({json, doc.data(), doc.size()});
   }
+  // Both or neither: when either cannot be written, the files already there stay as they were.
+  if (t2h::Status s = t2h::detail::write_files_atomically(files, force); !s) return fail(s.message());
+  for (const t2h::detail::FileToWrite& file : files) std::fprintf(stderr, "wrote %s (%zu bytes)\n", file.path.c_str(), file.size);
   return 0;
 }
 

@@ -52,3 +52,16 @@ valgrind --error-exitcode=1 --leak-check=full --show-leak-kinds=definite,indirec
   --out "$valgrind_build/memcheck.glb" --json "$valgrind_build/memcheck.json" ||
   { tail -60 "$valgrind_build/memcheck.log"; echo "valgrind memcheck found errors (log: $valgrind_build/memcheck.log)"; exit 1; }
 echo "valgrind memcheck: $(grep -E 'ERROR SUMMARY' "$valgrind_build/memcheck.log" | sed 's/^==[0-9]*== //')"
+
+# ThreadSanitizer (clang): the thread pool's own tests and README command (1)'s generation
+# on 2 threads (20 respaced steps, every stage: ~25 s): any data race exits non-zero (66).
+tsan_build=${build}-tsan
+CC=clang CXX=clang++ cmake -S . -B "$tsan_build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DT2H_WERROR=ON -DT2H_TSAN=ON \
+  -DT2H_BUILD_TESTS=ON -DT2H_BUILD_EXAMPLES=ON -DT2H_BUILD_BENCH=OFF -DT2H_PARITY_TESTS=OFF >/dev/null
+cmake --build "$tsan_build" -j "$jobs" --target test_core text2hoi_cli
+export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1"
+"$tsan_build/tests/test_core" --minimal
+"$tsan_build/examples/text2hoi" generate "Pass the mug from the left hand to the right hand." \
+  --weights models/text2hoi-default.t2h.gguf --steps 20 --threads 2 --quiet --force \
+  --out "$tsan_build/tsan.glb" --json "$tsan_build/tsan.json"
+echo "ThreadSanitizer: no data race in the pool's tests or a 2-thread generation"

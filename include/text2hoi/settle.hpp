@@ -359,32 +359,35 @@ inline Result<ObjectSurface> ObjectSurface::build(const TriangleMesh& mesh, cons
 }
 
 namespace detail {
-// p in the frame of part k (the top part's points were turned by −angle about +z, geometry.hpp).
-inline Vec3d in_part(const Vec3d& p, bool top, double angle) {
-  if (!top) return p;
-  const double c = std::cos(angle), s = std::sin(angle);
-  return {c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]};
-}
+// The turn about +z by a part's angle as (cos, sin): the top part's points were turned by
+// −angle (geometry.hpp), the other part's not at all (1, 0: exact, no trigonometry).
+struct PartTurn {
+  double c = 1, s = 0;
+  PartTurn(bool top, double angle) {
+    if (top) c = std::cos(angle), s = std::sin(angle);
+  }
+  Vec3d into(const Vec3d& p) const { return {c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]}; }  // object → part
+  Vec3d back(const Vec3d& d) const { return {c * d[0] + s * d[1], c * d[1] - s * d[0], d[2]}; }  // part → object
+};
 }  // namespace detail
 
 inline double ObjectSurface::box_distance(const Vec3d& p, double angle) const {
   double best = std::numeric_limits<double>::infinity();
   for (size_t k = 0; k < parts_.size(); ++k)
-    best = std::min(best, std::sqrt(Part::box_distance(parts_[k].nodes[0], detail::in_part(p, parts_[k].top, angle))));
+    best = std::min(best, std::sqrt(Part::box_distance(parts_[k].nodes[0], detail::PartTurn(parts_[k].top, angle).into(p))));
   return best;
 }
 
 inline double ObjectSurface::distance(const Vec3d& p, double angle, double cutoff, Vec3d* away) const {
   double best = cutoff;
   for (size_t k = 0; k < parts_.size(); ++k) {
-    const bool top = parts_[k].top;
-    const double c = top ? std::cos(angle) : 1.0, s = top ? std::sin(angle) : 0.0;
-    const Vec3d q{c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]};  // detail::in_part
+    const detail::PartTurn turn(parts_[k].top, angle);
+    const Vec3d q = turn.into(p);
     Vec3d dir{};
     const double d = parts_[k].distance(q, cutoff, &dir);
     if (d < best) {
       best = d;
-      if (away) *away = {c * dir[0] + s * dir[1], c * dir[1] - s * dir[0], dir[2]};  // back to the object's frame
+      if (away) *away = turn.back(dir);
     }
   }
   return best;

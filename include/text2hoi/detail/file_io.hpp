@@ -66,17 +66,17 @@ inline Result<Bytes> read_file_bytes(const std::string& path) {
 #endif
 }
 
-// Writes `size` bytes to a temporary file beside `path`, then renames it into place, so
-// an existing `path` is either replaced whole or left untouched. With overwrite = false
-// an existing `path` is an error.
-inline Status write_file_atomically(const std::string& path, const void* data, size_t size, bool overwrite) {
-  if (!overwrite) {
-    if (std::FILE* existing = std::fopen(path.c_str(), "rb")) {
-      std::fclose(existing);
-      return Status(StatusCode::io_error, "'" + path + "' exists (pass overwrite / --force to replace it)");
-    }
-  }
-  std::string tmp = path + ".tmp-XXXXXX";
+// One file for write_files_atomically: `size` bytes at `data`, to go to `path`.
+struct FileToWrite {
+  std::string path;
+  const void* data;
+  size_t size;
+};
+
+// Writes `size` bytes to a new temporary file beside `path`, on the disk when it returns;
+// sets `tmp` to its name. On failure nothing is left behind.
+inline Status write_temporary_beside(const std::string& path, const void* data, size_t size, std::string& tmp) {
+  tmp = path + ".tmp-XXXXXX";
 #ifdef T2H_HAS_MMAP
   const int fd = ::mkstemp(tmp.data());
   std::FILE* f = fd >= 0 ? ::fdopen(fd, "wb") : nullptr;
@@ -100,12 +100,51 @@ inline Status write_file_atomically(const std::string& path, const void* data, s
 #ifdef T2H_HAS_MMAP
   ::chmod(tmp.c_str(), 0644);  // mkstemp creates 0600; outputs are ordinary files
 #endif
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string why = errno_text();
-    std::remove(tmp.c_str());
-    return Status(StatusCode::io_error, "cannot move the new file into '" + path + "': " + why);
+  return ok_status();
+}
+
+// Writes every file to a temporary file beside it and only when all are written renames
+// them into place, so a failure to write any of them (a full disk, a missing folder, an
+// existing file without `overwrite`) leaves every existing file untouched. Only a rename
+// failing after others succeeded (not expected: same folder, file already written) can
+// leave some replaced, and says so.
+inline Status write_files_atomically(const std::vector<FileToWrite>& files, bool overwrite) {
+  if (!overwrite) {
+    for (const FileToWrite& file : files) {
+      if (std::FILE* existing = std::fopen(file.path.c_str(), "rb")) {
+        std::fclose(existing);
+        return Status(StatusCode::io_error, "'" + file.path + "' exists (pass overwrite / --force to replace it)");
+      }
+    }
+  }
+  std::vector<std::string> temporaries;
+  const auto remove_temporaries = [&temporaries](size_t from) {
+    for (size_t i = from; i < temporaries.size(); ++i) std::remove(temporaries[i].c_str());
+  };
+  for (const FileToWrite& file : files) {
+    std::string tmp;
+    if (Status s = write_temporary_beside(file.path, file.data, file.size, tmp); !s) {
+      remove_temporaries(0);
+      return s;
+    }
+    temporaries.push_back(tmp);
+  }
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (std::rename(temporaries[i].c_str(), files[i].path.c_str()) != 0) {
+      const std::string why = errno_text();
+      remove_temporaries(i);
+      std::string message = "cannot move the new file into '" + files[i].path + "': " + why;
+      if (i > 0) message += " (" + std::to_string(i) + " of the " + std::to_string(files.size()) + " files were replaced)";
+      return Status(StatusCode::io_error, message);
+    }
   }
   return ok_status();
+}
+
+// write_files_atomically for one file: an existing `path` is either replaced whole or left
+// untouched. With overwrite = false an existing `path` is an error.
+inline Status write_file_atomically(const std::string& path, const void* data, size_t size, bool overwrite) {
+  return write_files_atomically({FileToWrite{path, data, size}}, overwrite);
 }
 
 }  // namespace t2h::detail
