@@ -224,6 +224,8 @@ int generate(int argc, char** argv) {
   }
   if (!have_text) return bad_usage("generate needs a TEXT");
   if (!has_extension(out, ".glb")) return bad_usage("--out must name a .glb file, got '" + out + "'");
+  if (!json.empty() && t2h::detail::same_file(out, json))
+    return bad_usage("--out and --json name the same file ('" + out + "', '" + json + "'): give each its own");
   for (const std::string* path : {&out, &json})
     if (!path->empty() && !force && file_exists(*path)) return fail("'" + *path + "' exists: pass --force to replace it");
 

@@ -1,5 +1,5 @@
-// GLB export: container layout, bad input, and a file for the Khronos validator (the
-// ctest step gltf_validator checks it with npm's gltf-validator).
+// GLB export: container layout, bad input, a file for the Khronos validator, and the
+// atomic writer of output files (the ctest step gltf_validator checks the GLB with npm's gltf-validator).
 #include <doctest/doctest.h>
 
 #include <text2hoi/detail/file_io.hpp>
@@ -63,6 +63,20 @@ TEST_CASE("GLB container: header, JSON chunk, BIN chunk, 4-byte alignment") {
   const std::string still_json(reinterpret_cast<const char*>(still->data() + 20), u32_at(*still, 12));
   CHECK(still_json.find("animations") == std::string::npos);
   REQUIRE(t2h::detail::write_file_atomically(std::string(T2H_FIXTURE_DIR) + "/still.glb", still->data(), still->size(), true));
+}
+
+TEST_CASE("two outputs naming one file are refused and the file is kept") {
+  const std::string dir = T2H_FIXTURE_DIR, path = dir + "/one_file.bin";
+  const std::string old_bytes = "old", a = "first", b = "second";
+  REQUIRE(t2h::detail::write_file_atomically(path, old_bytes.data(), old_bytes.size(), true));
+  const t2h::Status s = t2h::detail::write_files_atomically(
+      {{path, a.data(), a.size()}, {dir + "/./one_file.bin", b.data(), b.size()}}, true);
+  CHECK(s.code() == t2h::StatusCode::invalid_argument);
+  CHECK(s.message().find("are the same file") != std::string::npos);
+  auto kept = t2h::detail::read_file_bytes(path);
+  REQUIRE(kept);
+  CHECK(std::string(reinterpret_cast<const char*>(kept->data), kept->size) == old_bytes);
+  CHECK(!t2h::detail::same_file(path, dir + "/other.bin"));
 }
 
 TEST_CASE("GLB export refuses inconsistent input, naming the body") {

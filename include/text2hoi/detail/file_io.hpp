@@ -103,12 +103,46 @@ inline Status write_temporary_beside(const std::string& path, const void* data, 
   return ok_status();
 }
 
+// Whether `a` and `b` name one file: the same spelling or, on POSIX, the same name in the
+// same folder ("out.glb" and "./out.glb"), or one existing file reached by both (a link).
+inline bool same_file(const std::string& a, const std::string& b) {
+  if (a == b) return true;
+#ifdef T2H_HAS_MMAP
+  struct Place {
+    struct stat folder {};
+    std::string name;
+    bool found = false;
+  };
+  const auto place = [](const std::string& path) {
+    Place p;
+    const size_t slash = path.find_last_of('/');
+    p.name = slash == std::string::npos ? path : path.substr(slash + 1);
+    p.found = ::stat(slash == std::string::npos ? "." : path.substr(0, slash + 1).c_str(), &p.folder) == 0;
+    return p;
+  };
+  const Place pa = place(a), pb = place(b);
+  if (pa.found && pb.found && pa.folder.st_dev == pb.folder.st_dev && pa.folder.st_ino == pb.folder.st_ino &&
+      pa.name == pb.name)
+    return true;
+  struct stat fa {}, fb {};
+  return ::stat(a.c_str(), &fa) == 0 && ::stat(b.c_str(), &fb) == 0 && fa.st_dev == fb.st_dev && fa.st_ino == fb.st_ino;
+#else
+  return false;
+#endif
+}
+
 // Writes every file to a temporary file beside it and only when all are written renames
 // them into place, so a failure to write any of them (a full disk, a missing folder, an
-// existing file without `overwrite`) leaves every existing file untouched. Only a rename
-// failing after others succeeded (not expected: same folder, file already written) can
-// leave some replaced, and says so.
+// existing file without `overwrite`, two of them naming one file) leaves every existing file
+// untouched. Only a rename failing after others succeeded (not expected: same folder, file
+// already written) can leave some replaced, and says so.
 inline Status write_files_atomically(const std::vector<FileToWrite>& files, bool overwrite) {
+  // Two outputs into one file would leave only the last of them.
+  for (size_t i = 0; i < files.size(); ++i)
+    for (size_t j = i + 1; j < files.size(); ++j)
+      if (same_file(files[i].path, files[j].path))
+        return Status(StatusCode::invalid_argument,
+                      "'" + files[i].path + "' and '" + files[j].path + "' are the same file: each output needs its own");
   if (!overwrite) {
     for (const FileToWrite& file : files) {
       if (std::FILE* existing = std::fopen(file.path.c_str(), "rb")) {
