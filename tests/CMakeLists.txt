@@ -76,7 +76,7 @@ if(T2H_PARITY_TESTS)
     -o ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf)
   set_tests_properties(train_smoke_clean PROPERTIES FIXTURES_SETUP train_smoke_clean)
   set_tests_properties(train_default_smoke PROPERTIES FIXTURES_REQUIRED train_smoke_clean FIXTURES_SETUP train_smoke
-    PASS_REGULAR_EXPRESSION "export: wrote .*smoke.t2h.gguf" TIMEOUT 900)
+    PASS_REGULAR_EXPRESSION "texthom_warm: step 2/2.*export: wrote .*smoke.t2h.gguf" TIMEOUT 900)
   # The refiner retrained alone on the smoke file's stages 3-6 (--stages-from, which gives the
   # work folder its vocabulary), a file whose vocabulary is not the work folder's refused, and
   # a file this script did not make (the demo model) refused in a fresh folder.

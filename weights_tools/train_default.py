@@ -10,7 +10,8 @@ stage is skipped, a running one continues from its last snapshot, to the same re
   2. bpe       a byte-level BPE vocabulary learned from the prompts (train/bpe.py)
   3. text      CLIP's text tower architecture on it (train/text_encoder.py)
   4. length    the length CVAE; 5. contact: PointNet + the contact CVAE (train/cvaes.py)
-  6. motion    the diffusion transformer, then its calming phase (train/motion.py)
+  6. motion    the diffusion transformer: a warm-up on direction-naming passes, the denoising
+               phase, its calming phase (train/motion.py)
   7. refiner   the hand refiner on motion sampled by the diffusion model (train/refine.py)
   8. export    the release's checkpoint files -> weights_tools/convert.py (--dataset synth)
                with the open hand, the object catalogue (one mesh per category) and the
@@ -55,11 +56,11 @@ SIZES = {
     # motion 40 + 3.5 calming, refiner 18): the diffusion transformer gets most of it.
     "default": dict(count=10000, text_width=256, text_layers=4, embed_dim=256, text_steps=500, text_batch=128,
                     length_steps=3000, length_batch=256, contact_steps=300, contact_batch=16,
-                    d=192, layers=4, ffn=384, heads=4, motion_steps=1800, motion_batch=32,
+                    d=192, layers=4, ffn=384, heads=4, warm_steps=100, motion_steps=1800, motion_batch=32,
                     calm_steps=150, rd=128, rlayers=2, rffn=256, refiner_steps=1200, refiner_batch=8),
-    "smoke": dict(count=40, text_width=64, text_layers=1, embed_dim=32, text_steps=3, text_batch=8,
+    "smoke": dict(count=120, text_width=64, text_layers=1, embed_dim=32, text_steps=3, text_batch=8,
                   length_steps=3, length_batch=8, contact_steps=3, contact_batch=2,
-                  d=32, layers=1, ffn=64, heads=2, motion_steps=3, motion_batch=4,
+                  d=32, layers=1, ffn=64, heads=2, warm_steps=2, motion_steps=3, motion_batch=4,
                   calm_steps=2, rd=32, rlayers=1, rffn=64, refiner_steps=3, refiner_batch=2),
 }
 SHIPPED_SIZE = 3  # the catalogue's mesh of each category: a training size (objects.HELDOUT_SIZES are 2, 5)
@@ -127,11 +128,23 @@ def train_stages(work, size, seed, tokenizer, catalogue, train):
 
 
 def train_motion(work, size, seed, data, global_feat, hands, bfloat16=False):
-    """Stage 6, the diffusion transformer, in its two phases: (network, {stage: record})."""
+    """Stage 6, the diffusion transformer, in its three phases (train/motion.py): (network,
+    {stage: record}). The network trains on c_text with its direction component amplified
+    and takes c_text as it is once that is folded into its weights."""
     texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
-    records = {stage: motion.train(work, texthom, data, global_feat, hands, size[steps], size["motion_batch"], seed,
-                                   calm=calm, bfloat16=bfloat16)
-               for stage, steps, calm in (("texthom", "motion_steps", False), ("texthom_calm", "calm_steps", True))}
+    axis, directed = motion.direction_axis(data)
+    records = {}
+    if axis is not None:
+        data = motion.amplified(data, axis)
+        records["texthom_warm"] = motion.warm(work, texthom, data, global_feat, directed, size["warm_steps"],
+                                              size["motion_batch"], seed, bfloat16=bfloat16)
+    else:
+        loop.log("texthom_warm", "the data names no pass direction both ways: no warm-up, no direction term")
+    for stage, steps, calm in (("texthom", "motion_steps", False), ("texthom_calm", "calm_steps", True)):
+        records[stage] = motion.train(work, texthom, data, global_feat, hands, size[steps], size["motion_batch"], seed,
+                                      calm=calm, bfloat16=bfloat16, directed=directed)
+    if axis is not None:
+        motion.fold_amplification(texthom, axis)
     return texthom, records
 
 
@@ -155,7 +168,8 @@ def stages_from_file(file, path, tokenizer, train):
     models = load.load_models(file)
     old = json.loads(file.value("text2hoi.training.manifest"))
     records = {k: dict(old["stages"][k], taken_from=os.path.basename(path))
-               for k in ("text_encoder", "seq_cvae", "contact", "texthom", "texthom_calm") if k in old["stages"]}
+               for k in ("text_encoder", "seq_cvae", "contact", "texthom_warm", "texthom", "texthom_calm")
+               if k in old["stages"]}
     # Where those stages were trained: the file's own run (and any it was taken from).
     records["origin"] = {k: old[k] for k in ("command", "date", "machine", "stages_from") if k in old}
     data = datalib.MotionData(train, text_encoder.encode(models.clip, tokenizer, [str(t) for t in train.a["text"]]))
@@ -214,6 +228,8 @@ def main(argv=None):
         raise SystemExit(f"train_default: '{args.out}' exists (pass --force to replace it)")
     source = read_stages_file(args.stages_from) if args.stages_from else None
     torch.set_num_threads(args.threads)
+    # Denormal floats are slow on x86: the motion stage's first steps took 6.9 s each, 3.1 flushed to zero.
+    torch.set_flush_denormal(True)
     size = SIZES[args.size]
     work = args.work
     os.makedirs(work, exist_ok=True)

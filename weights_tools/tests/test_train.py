@@ -17,6 +17,7 @@ import os
 import re
 import sys
 import tempfile
+import types
 import unittest
 from unittest import mock
 
@@ -31,7 +32,7 @@ from reference.clip_tokenizer import ClipTokenizer, read_bpe_file  # noqa: E402
 from reference.refiner import rot6d_to_rotmat  # noqa: E402
 from reference.texthom import TextHOM  # noqa: E402
 from synth import hand as handlib  # noqa: E402
-from train import bpe, kinematics, loop, motion, refine  # noqa: E402
+from train import bpe, data as datalib, kinematics, loop, motion, refine  # noqa: E402
 
 CORPUS = ["Pick up the mug with your right hand.", "Pass the bottle from the left hand to the right hand.",
           "Using both hands, hand over the ball.", "Shake the knife."]
@@ -270,31 +271,88 @@ class Bfloat16Test(unittest.TestCase):
 
 
 class MotionInitTest(unittest.TestCase):
-    def test_x_t_reaches_the_heads_at_initialisation(self):
-        """build() starts every layer as LayerNorm of its input: x̂0 moves with x_t far more
-        than under PyTorch's default initialisation (the network it replaced ignored x_t)."""
-        def sensitivity(net):
-            gen = torch.Generator().manual_seed(1)
-            x = [torch.randn(2, 6, n, generator=gen) for n in (99, 99, 10)]
-            cond = (torch.randn(2, 2052, generator=gen), torch.zeros(2, dtype=torch.long),
-                    torch.randn(2, 256, generator=gen))
-            with torch.no_grad():
-                a = net(x[0], x[1], x[2], cond[0], cond[1], cond[2])[1]
-                b = net(x[0], x[1] + 0.1 * torch.randn(2, 6, 99, generator=gen), x[2], cond[0], cond[1], cond[2])[1]
-            return float((a - b).norm() / a.norm())
+    def test_build_starts_inputs_large_and_branches_small_but_not_zero(self):
+        """build(): x_t's embedding INPUT_GAIN x PyTorch's (translations TRANSLATION_GAIN x more),
+        every residual branch and the translation rows non-zero (from zero the direction's
+        text-and-frame product was a saddle), and x̂0 moves with x_t."""
         net = motion.build(192, 4, 384, 4, 256)  # the default model's size
-        for layer in net.seqTransEncoder.layers:
-            self.assertEqual(float(layer.self_attn.out_proj.weight.abs().max()), 0.0)
-            self.assertEqual(float(layer.linear2.weight.abs().max()), 0.0)
-        for embed, head in ((net.init_fc_rhand, net.out_fc_rhand), (net.init_fc_obj, net.out_fc_obj)):
-            columns = embed.fc.weight.norm(dim=0)
-            self.assertGreater(float(columns[:3].min()), 0.5 * motion.TRANSLATION_GAIN * float(columns[3:].max()))
-            self.assertEqual(float(head.fc.weight[:3].abs().max() + head.fc.bias[:3].abs().max()), 0.0)
-            self.assertGreater(float(head.fc.weight[3:].abs().max()), 0.0)
         torch.manual_seed(0)
         default = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=192, ff_size=384, num_layers=4, num_heads=4,
                           dropout=0.0, clip_dim=256)
-        self.assertGreater(sensitivity(net), 1.5 * sensitivity(default))  # measured 0.060 vs 0.026
+        for layer in net.seqTransEncoder.layers:
+            self.assertGreater(float(layer.self_attn.out_proj.weight.std()), 0.03)  # Xavier: sqrt(2 / 384) = 0.072
+            self.assertGreater(float(layer.linear2.weight.std()), 0.01)
+        for name in ("init_fc_rhand", "init_fc_obj"):
+            w, w0 = getattr(net, name).fc.weight, getattr(default, name).fc.weight
+            torch.testing.assert_close(w[:, 3:], motion.INPUT_GAIN * w0[:, 3:])
+            torch.testing.assert_close(w[:, :3], motion.INPUT_GAIN * motion.TRANSLATION_GAIN * w0[:, :3])
+        for head in (net.out_fc_lhand, net.out_fc_rhand, net.out_fc_obj):
+            rows = head.fc.weight[:3]
+            self.assertAlmostEqual(float(rows.std()), motion.HEAD_TRANSLATION_STD, delta=0.2 * motion.HEAD_TRANSLATION_STD)
+            self.assertEqual(float(head.fc.bias[:3].abs().max()), 0.0)
+        gen = torch.Generator().manual_seed(1)
+        x = [torch.randn(2, 6, n, generator=gen) for n in (99, 99, 10)]
+        cond = (torch.randn(2, 2052, generator=gen), torch.zeros(2, dtype=torch.long), torch.randn(2, 256, generator=gen))
+        with torch.no_grad():
+            a = net(x[0], x[1], x[2], *cond)[1]
+            b = net(x[0], x[1] + 0.1 * torch.randn(2, 6, 99, generator=gen), x[2], *cond)[1]
+        self.assertGreater(float((a - b).norm() / a.norm()), 0.01)
+
+
+class DirectionTest(unittest.TestCase):
+    """The direction a pass names: its axis in c_text, the amplification the motion stage trains
+    on, and its fold into embed_text (the file then takes c_text as it is)."""
+
+    TEXTS = ["Pass the mug from the right hand to the left hand.", "Pass the box from the left hand to the right hand.",
+             "Pick up the mug.", "Pass the ball from the right hand to the left hand.", "Pass the mug to the other hand."]
+
+    def data(self):
+        gen = torch.Generator().manual_seed(3)
+        return types.SimpleNamespace(text=self.TEXTS, c_text=torch.randn(len(self.TEXTS), 16, generator=gen))
+
+    def test_axis_joins_the_two_directions_means(self):
+        data = self.data()
+        axis, directed = motion.direction_axis(data)
+        self.assertEqual(list(directed), [0, 1, 3])
+        way = (data.c_text[0] + data.c_text[3]) / 2 - data.c_text[1]  # right hand first minus left hand first
+        torch.testing.assert_close(axis, way / way.norm())
+        data.text = self.TEXTS[:1] + self.TEXTS[2:]  # right hand first only
+        self.assertEqual(motion.direction_axis(data)[0], None)
+
+    def test_amplified_scales_the_axis_component_only(self):
+        data = self.data()
+        axis, _ = motion.direction_axis(data)
+        out = motion.amplified(data, axis)
+        self.assertIsNot(out.c_text, data.c_text)
+        torch.testing.assert_close(out.c_text @ axis, motion.DIRECTION_GAIN * (data.c_text @ axis))
+        rest = lambda c: c - (c @ axis)[:, None] * axis[None]  # noqa: E731
+        torch.testing.assert_close(rest(out.c_text), rest(data.c_text))
+
+    def test_batches_drawn_among_the_directed_sequences(self):
+        data = datalib.MotionData.__new__(datalib.MotionData)  # only the length order is used
+        data.n, data.length = 50, torch.from_numpy(np.random.default_rng(1).permutation(50) + 30)
+        data.order = np.argsort(data.length.numpy(), kind="stable")
+        among = [3, 7, 11, 20, 21, 40]
+        rng = np.random.default_rng(0)
+        drawn = [data.indices(rng, 4, among) for _ in range(30)]
+        self.assertTrue(all(len(set(d)) == 4 and set(d) <= set(among) for d in drawn))
+        self.assertEqual(set(np.concatenate(drawn)), set(among))
+
+    def test_folded_network_on_c_text_is_the_trained_one_on_amplified(self):
+        data = self.data()
+        axis, _ = motion.direction_axis(data)
+        net = motion.build(32, 1, 64, 2, 16).eval()
+        gen = torch.Generator().manual_seed(4)
+        x = [torch.randn(5, 4, n, generator=gen) for n in (99, 99, 10)]
+        feat, t = torch.randn(5, 2052, generator=gen), torch.full((5,), 300, dtype=torch.long)
+        with torch.no_grad():
+            trained = net(*x, feat, t, motion.amplified(data, axis).c_text)
+            plain = net(*x, feat, t, data.c_text)
+            motion.fold_amplification(net, axis)
+            folded = net(*x, feat, t, data.c_text)
+        self.assertGreater(float((trained[2] - plain[2]).abs().max()), 1e-3)  # the amplification matters
+        for a, b in zip(trained, folded):
+            torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
 
 
 class RefinerInitTest(unittest.TestCase):

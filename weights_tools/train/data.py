@@ -2,6 +2,7 @@
 
     data = MotionData(dataset.load("train.npz"), c_text, object_features)
     b = data.batch(rng, 32)     # dict of tensors cut to the longest sequence of the batch
+    b = data.batch(rng, 16, among=indices)   # drawn from those sequences only
 
 Every sequence is stored padded to max_frames (float32); a batch draws sequences of
 similar length (a random window of the length-sorted order), so padding — which the
@@ -55,15 +56,19 @@ class MotionData:
         self.order = np.argsort(a["length"], kind="stable")
         self.objects = ObjectTable(a)
         self.verb = [str(v) for v in a["verb"]]
+        self.text = [str(t) for t in a["text"]]
 
-    def indices(self, rng, size):
-        """``size`` sequences of similar length: drawn from a window of 4 x size in length order."""
-        window = min(self.n, 4 * size)
-        start = int(rng.integers(self.n - window + 1))
-        return self.order[start + rng.choice(window, size=size, replace=False)]
+    def indices(self, rng, size, among=None):
+        """``size`` sequences of similar length: drawn from a window of 4 x size in length order
+        (of all sequences, or of the indices ``among``)."""
+        order = self.order if among is None else np.asarray(among)[np.argsort(self.length.numpy()[among],
+                                                                               kind="stable")]
+        window = min(len(order), 4 * size)
+        start = int(rng.integers(len(order) - window + 1))
+        return order[start + rng.choice(window, size=size, replace=False)]
 
-    def batch(self, rng, size, idx=None):
-        idx = torch.from_numpy(self.indices(rng, size) if idx is None else np.asarray(idx))
+    def batch(self, rng, size, idx=None, among=None):
+        idx = torch.from_numpy(self.indices(rng, size, among) if idx is None else np.asarray(idx))
         length = self.length[idx]
         frames = int(length.max())
         valid = torch.arange(frames)[None] < length[:, None]

@@ -16,30 +16,49 @@ x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
             1024 posed points), where the ground-truth distance is below 2 cm
     L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
 
-Two phases: the network learns to denoise without L_acc (w_acc = 0, lr LR on a cosine
-schedule; with L_acc from the start it first learnt a mean motion and was far behind after
-1800 steps), then a short calming phase (stage "texthom_calm") fine-tunes it with w_acc at
-a constant CALM_LR. With ``bfloat16`` both run the encoder layers' matmuls in bfloat16
+Three phases: a warm-up on the passes that name a direction (stage "texthom_warm", below),
+then the network learns to denoise without L_acc (w_acc = 0, lr LR on a cosine schedule;
+with L_acc from the start it first learnt a mean motion and was far behind after 1800
+steps), then a short calming phase (stage "texthom_calm") fine-tunes it with w_acc at a
+constant CALM_LR. With ``bfloat16`` all run the encoder layers' matmuls in bfloat16
 (bfloat16_matmuls; train_default.py --bfloat16).
 
 The object condition F = [PointNet global feature | ground-truth contact map | scale |
 centroid] (the sampled contact map replaces the ground truth at inference), the text
 feature c_text from the frozen text encoder.
+
+The direction a pass names. A pass's sideways path is sign(text) x profile(frame), the
+profile running from one hand's side to the other's: a product of text and frame, which a
+text-only offset cannot approach (its gradient is zero), and which whole runs of the recipe
+above never learnt (models/QUALITY.md, "The direction is a product of text and time").
+Three things make it learnt:
+  * the network starts with its residual branches non-zero (build): from zero each of
+    out_proj, linear2 and the translation rows had a gradient proportional to the others;
+  * c_text's component along the axis between the two directions' mean features is
+    DIRECTION_GAIN x larger in the motion stage's training (amplified; folded into
+    embed_text's weight at the end, fold_amplification, so the file takes c_text as it is):
+    at its own size it is too small a part of c_text to be found;
+  * a warm-up phase (stage "texthom_warm", warm) of L_path on direction-naming passes
+    alone, and in both phases after it DIRECTION_WEIGHT x L_path of an extra
+    DIRECTION_BATCH of them every step: without it the full recipe wore a learnt
+    direction down to a sixth in 300 steps.
 """
 
 import contextlib
+import copy
 
+import numpy as np
 import torch
 
 from reference.diffusion import Schedule
 from reference.refiner import rot6d_to_rotmat, transform_object_points
 from reference.texthom import TextHOM
 
-from . import loop
+from . import loop, text_encoder
 
-__all__ = ["object_condition", "global_features", "build", "zero_residual_branches", "train", "noised_prediction",
-           "masked_mse", "velocity_mse", "acceleration_mse", "path_mse", "feature_weights", "OBJECT_CONVENTION",
-           "RECIPE"]
+__all__ = ["object_condition", "global_features", "build", "direction_axis", "amplified",
+           "fold_amplification", "warm", "train", "noised_prediction", "masked_mse", "velocity_mse",
+           "acceleration_mse", "path_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
@@ -47,19 +66,29 @@ LR = 1e-3
 TRANSLATION_WEIGHT = 10.0  # w_t
 DM_WEIGHT = 30.0  # w_dm
 INPUT_GAIN = 5.0  # x_t embedding weights x this at initialisation (build)
-TRANSLATION_GAIN = 30.0  # and the translation columns x this again
+TRANSLATION_GAIN = 1.0  # and the translation columns x this again (30 until the file of 21 December)
+BRANCH_GAIN = 0.5  # linear2's Xavier gain at initialisation (build)
+HEAD_TRANSLATION_STD = 0.05  # the heads' translation rows at initialisation (build)
+DIRECTION_GAIN = 3.0  # c_text's component along the direction axis, x this (amplified)
+DIRECTION_WARM_LR = 1e-3  # the warm-up phase (warm): L_path on direction-naming passes alone, lr constant
+DIRECTION_WEIGHT = 30.0  # in both phases after it, L_path of DIRECTION_BATCH direction-naming passes x this
+DIRECTION_BATCH = 16
 VELOCITY_WEIGHT = 2.0  # w_vel
 ACCELERATION_WEIGHT = 5.0  # w_acc of the calming phase (the shipped file's); 9 stopped the object in a whole run (QUALITY.md)
 # w_path: an object left where it starts costs 0.41 on the training set (L_diff ends near 0.1). Whole runs moved
 # the object on 19 % of the frames without L_path, 67 % at 30 and 44 % at 10 (36 % in the data): QUALITY.md
 PATH_WEIGHT = 10.0
 CALM_LR = 3e-4
+WARM_RECIPE = (f"L_path on direction-naming passes alone, lr {DIRECTION_WARM_LR:.0e} constant (texthom_warm); "
+               f"c_text's direction component x{DIRECTION_GAIN:g} in every phase (folded into embed_text)")
 DENOISE_RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WEIGHT:g} L_vel + "
                   f"{PATH_WEIGHT:g} L_path (object translation from its first frame) + {DM_WEIGHT:g} L_dm + "
-                  f"L_ro, lr {LR:.0e} cosine; residual branches and translation outputs started at zero, inputs "
-                  f"x{INPUT_GAIN:g} and translation inputs x{TRANSLATION_GAIN:g} more")
+                  f"L_ro + {DIRECTION_WEIGHT:g} L_path of {DIRECTION_BATCH} direction-naming passes, lr {LR:.0e} "
+                  f"cosine; residual branches Xavier (linear2 x{BRANCH_GAIN:g}), translation outputs "
+                  f"N(0, {HEAD_TRANSLATION_STD:g}), inputs x{INPUT_GAIN:g} and translation inputs "
+                  f"x{TRANSLATION_GAIN:g} more")
 CALM_RECIPE = f"+ {ACCELERATION_WEIGHT:g} L_acc at lr {CALM_LR:.0e} constant (texthom_calm)"
-RECIPE = f"{DENOISE_RECIPE}; then {CALM_RECIPE}"  # the manifest's words
+RECIPE = f"{WARM_RECIPE}; then {DENOISE_RECIPE}; then {CALM_RECIPE}"  # the manifest's words
 
 
 def object_condition(global_feat, contact, scale, centroid):
@@ -74,40 +103,32 @@ def global_features(pointfeat, table):
 
 
 def build(d, layers, ffn, heads, clip_dim):
-    """The release's network, initialised to pass each token's x_t straight to the heads.
+    """The release's network, initialised so that each token's x_t reaches the heads and the
+    direction a pass names can be learnt.
 
-    With PyTorch's default initialisation every post-LN layer adds attention and FFN
-    outputs as large as its input, and the frame and agent codes (norm ~10) outweigh the
-    x_t embedding (~4): the heads see little of x_t, and a model trained so for 1800 steps
-    ignored it (x̂0 as wrong at t = 0 as at t = 900: one mean motion per prompt, see
-    evaluate/denoising.py). So the residual branches start at zero (each layer starts as
-    LayerNorm of its input) and the input layers INPUT_GAIN x larger; learning the
-    identity at t = 0 on one batch then reached a 8x lower error in 60 steps.
-    Translations (metres, std 6-18 cm) were still hardly read: their columns start
-    TRANSLATION_GAIN x larger and their output rows at zero (the default rows start
-    with ~1 m errors to unlearn); learning the identity (t = 0) on the whole training
-    set, the object's translation error after 50 steps fell from 30 cm to 9 cm."""
+    With PyTorch's default initialisation the frame and agent codes (norm ~10) outweigh
+    the x_t embedding (~4), and a model trained so for 1800 steps ignored x_t: so the input
+    layers start INPUT_GAIN x larger, and the translation columns (metres, std 6-18 cm)
+    TRANSLATION_GAIN x more. The residual branches start small but not at zero (attention
+    out_proj Xavier-uniform, linear2 Xavier-uniform x BRANCH_GAIN, the heads' translation
+    rows N(0, HEAD_TRANSLATION_STD)): the shipped file of 20 December started them at zero,
+    from where a text-and-frame product (the module docstring) was not learnt even from a
+    clean direction signal in 200 steps, and the same signal was learnt in 100 from this
+    start (models/QUALITY.md)."""
     torch.manual_seed(0)
     net = TextHOM(hand_nfeats=99, obj_nfeats=10, latent_dim=d, ff_size=ffn, num_layers=layers, num_heads=heads,
                   dropout=0.0, clip_dim=clip_dim)
-    zero_residual_branches(net.seqTransEncoder)
     with torch.no_grad():
+        for layer in net.seqTransEncoder.layers:
+            torch.nn.init.xavier_uniform_(layer.self_attn.out_proj.weight)
+            torch.nn.init.xavier_uniform_(layer.linear2.weight, gain=BRANCH_GAIN)
         for embed in (net.init_fc_lhand, net.init_fc_rhand, net.init_fc_obj):
             embed.fc.weight.mul_(INPUT_GAIN)
             embed.fc.weight[:, :3] *= TRANSLATION_GAIN
         for head in (net.out_fc_lhand, net.out_fc_rhand, net.out_fc_obj):
-            head.fc.weight[:3] = 0.0
+            head.fc.weight[:3].normal_(0.0, HEAD_TRANSLATION_STD)
             head.fc.bias[:3] = 0.0
     return net
-
-
-def zero_residual_branches(encoder):
-    """Each post-LN layer of ``encoder`` starts as LayerNorm of its input (attention and
-    FFN outputs zero), so that the input embedding reaches the heads (build)."""
-    with torch.no_grad():
-        for layer in encoder.layers:
-            layer.self_attn.out_proj.weight.zero_()
-            layer.linear2.weight.zero_()
 
 
 @contextlib.contextmanager
@@ -125,6 +146,33 @@ def bfloat16_matmuls(encoder):
     finally:
         for layer in layers:
             del layer.forward  # the class's forward again
+
+
+def direction_axis(data):
+    """(unit axis [C] from the mean c_text of the passes named left hand first to that of those
+    named right hand first, indices of the direction-naming sequences); (None, []) when the
+    data does not name both directions (a smoke-size dataset)."""
+    named = np.array([text_encoder.direction(t) for t in data.text])
+    first_right, first_left = np.flatnonzero(named == 1), np.flatnonzero(named == 2)
+    if len(first_right) == 0 or len(first_left) == 0:
+        return None, []
+    axis = data.c_text[first_right].mean(0) - data.c_text[first_left].mean(0)
+    return axis / axis.norm(), np.flatnonzero(named > 0)
+
+
+def amplified(data, axis):
+    """``data`` (a shallow copy) with c_text's component along ``axis`` DIRECTION_GAIN x larger."""
+    out = copy.copy(data)
+    out.c_text = data.c_text + (DIRECTION_GAIN - 1.0) * (data.c_text @ axis)[:, None] * axis[None]
+    return out
+
+
+def fold_amplification(model, axis):
+    """embed_text's weight W -> W (I + (DIRECTION_GAIN - 1) axis axis^T): the network trained on
+    amplified c_text, taking c_text as the text encoder gives it."""
+    with torch.no_grad():
+        w = model.embed_text.weight
+        w.add_((DIRECTION_GAIN - 1.0) * torch.outer(w @ axis, axis))
 
 
 def masked_mse(pred, target, mask, weights):
@@ -201,11 +249,38 @@ def distance_loss(hands, preds, b, sel):
     return dm / max(n_dm, 1), ro / max(n_ro, 1)
 
 
+def directed_path(model, schedule, data, global_feat, directed, batch, rng, gen):
+    """L_path of ``batch`` direction-naming sequences (indices ``directed``) noised at random t."""
+    b = data.batch(rng, min(batch, len(directed)), among=directed)
+    preds, _ = noised_prediction(model, schedule, b, global_feat, gen)
+    return path_mse(preds[2], b["x_obj"], b["valid"])
+
+
+def encoder_precision(model, bfloat16):
+    return bfloat16_matmuls(model.seqTransEncoder) if bfloat16 else contextlib.nullcontext()
+
+
+def warm(work, model, data, global_feat, directed, steps, batch, seed, bfloat16=False):
+    """The warm-up phase (stage "texthom_warm"): L_path on the direction-naming sequences
+    ``directed`` alone (``data`` amplified), from which the product is learnt in 100 steps."""
+    schedule = Schedule()
+    optimizer = torch.optim.AdamW(model.parameters(), lr=DIRECTION_WARM_LR, weight_decay=0.0)
+
+    def step_fn(step, rng, gen):
+        return {"loss": directed_path(model, schedule, data, global_feat, directed, batch, rng, gen)}
+
+    precision = ", encoder matmuls in bfloat16" if bfloat16 else ""
+    with encoder_precision(model, bfloat16):
+        return loop.run(work, "texthom_warm", model, optimizer, steps, step_fn, seed, log_every=25,
+                        recipe=f"{WARM_RECIPE}, batch {batch}{precision}")
+
+
 def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False, points_per_step=256,
-          bfloat16=False):
+          bfloat16=False, directed=()):
     """One phase (module docstring) of ``steps`` steps: denoising (stage "texthom"), or with
     ``calm`` the calming fine-tune of the network that phase made (stage "texthom_calm");
-    ``bfloat16``: the encoder's matmuls in bfloat16 (bfloat16_matmuls)."""
+    ``directed``: the direction-naming sequences of ``data`` (amplified) for the direction
+    term; ``bfloat16``: the encoder's matmuls in bfloat16 (bfloat16_matmuls)."""
     schedule = Schedule()
     optimizer = torch.optim.AdamW(model.parameters(), lr=CALM_LR if calm else LR, weight_decay=0.0)
     w_hand, w_obj = feature_weights(99, TRANSLATION_WEIGHT), feature_weights(10, TRANSLATION_WEIGHT)
@@ -222,14 +297,18 @@ def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False,
         path = path_mse(preds[2], b["x_obj"], b["valid"])
         sel = torch.randperm(b["points"].shape[1], generator=gen)[:points_per_step]
         dm, ro = distance_loss(hands, preds, b, sel)
-        loss = diff + VELOCITY_WEIGHT * vel + acceleration_weight * acc + PATH_WEIGHT * path + DM_WEIGHT * dm + ro
-        return {"loss": loss, "diff": diff, "vel": vel, "acc": acc, "path": path, "dm": dm, "ro": ro}
+        direction = (directed_path(model, schedule, data, global_feat, directed, DIRECTION_BATCH, rng, gen)
+                     if len(directed) else torch.zeros(()))
+        loss = (diff + VELOCITY_WEIGHT * vel + acceleration_weight * acc + PATH_WEIGHT * path + DM_WEIGHT * dm + ro
+                + DIRECTION_WEIGHT * direction)
+        return {"loss": loss, "diff": diff, "vel": vel, "acc": acc, "path": path, "dm": dm, "ro": ro,
+                "direction": direction}
 
     precision = ", encoder matmuls in bfloat16" if bfloat16 else ""
-    with bfloat16_matmuls(model.seqTransEncoder) if bfloat16 else contextlib.nullcontext():
+    with encoder_precision(model, bfloat16):
         if calm:
             return loop.run(work, "texthom_calm", model, optimizer, steps, step_fn, seed, log_every=25,
                             recipe=f"{DENOISE_RECIPE} {CALM_RECIPE}, batch {batch}{precision}")
-        warm = max(1, steps // 50)
-        return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm),
+        warm_up = max(1, steps // 50)
+        return loop.run(work, "texthom", model, optimizer, steps, step_fn, seed, schedule=loop.cosine(steps, warm_up),
                         log_every=25, recipe=f"{DENOISE_RECIPE}, batch {batch}{precision}")

@@ -39,7 +39,7 @@ reached the network far below the frame codes, and a refiner trained so could no
 deep a hand was: on the held-out frames where the object moves, the coarse hand was inside
 it on 84 %, and that refiner moved it 1 cm or further away on 72 %. So these input columns
 are standardised on one batch of sampled motion (x INPUT_GAIN), and the residual branches
-start at zero as the motion model's (motion.zero_residual_branches).
+start at zero (zero_residual_branches), so that those inputs reach the heads.
 """
 
 import functools
@@ -54,7 +54,7 @@ from evaluate import physical
 
 from . import loop, motion
 
-__all__ = ["build", "standardize_hand_inputs", "train", "refiner_inputs", "sample_coarse", "align_frames",
+__all__ = ["build", "zero_residual_branches", "standardize_hand_inputs", "train", "refiner_inputs", "sample_coarse", "align_frames",
            "aligned_hands", "holding_frames", "RECIPE"]
 
 
@@ -65,8 +65,17 @@ def build(d, layers, ffn, heads, num_points):
     # Output offsets start at zero: training starts from "keep the coarse hand".
     for p in (*net.out_fc_lhand.parameters(), *net.out_fc_rhand.parameters()):
         torch.nn.init.zeros_(p)
-    motion.zero_residual_branches(net.seqTransEncoder)
+    zero_residual_branches(net.seqTransEncoder)
     return net
+
+
+def zero_residual_branches(encoder):
+    """Each post-LN layer of ``encoder`` starts as LayerNorm of its input (attention and
+    FFN outputs zero), so that the input embedding reaches the heads."""
+    with torch.no_grad():
+        for layer in encoder.layers:
+            layer.self_attn.out_proj.weight.zero_()
+            layer.linear2.weight.zero_()
 
 
 def standardize_hand_inputs(net, inputs, masks):
