@@ -110,7 +110,7 @@ if(T2H_PARITY_TESTS)
   set_tests_properties(train_default_bfloat16_without_motion PROPERTIES FIXTURES_REQUIRED train_smoke)
   # A work folder is reused only by the run that made it (each stage also checks its own
   # recipe: test_train.py).
-  t2h_expect_failure(train_default_other_seed 1 "holds 40 sequences of seed 0, this run wants 40 of seed 1: use a new --work folder"
+  t2h_expect_failure(train_default_other_seed 1 "holds 120 sequences of seed 0, this run wants 120 of seed 1: use a new --work folder"
     ${PY} ${TOOLS}/train_default.py --size smoke --seed 1 --work ${T2H_TRAIN_SMOKE} -o ${T2H_TRAIN_SMOKE}/never.t2h.gguf)
   set_tests_properties(train_default_other_seed PROPERTIES FIXTURES_REQUIRED train_smoke)
   add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
