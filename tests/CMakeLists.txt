@@ -76,7 +76,7 @@ if(T2H_PARITY_TESTS)
     -o ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf)
   set_tests_properties(train_smoke_clean PROPERTIES FIXTURES_SETUP train_smoke_clean)
   set_tests_properties(train_default_smoke PROPERTIES FIXTURES_REQUIRED train_smoke_clean FIXTURES_SETUP train_smoke
-    PASS_REGULAR_EXPRESSION "texthom_warm: step 2/2.*export: wrote .*smoke.t2h.gguf" TIMEOUT 900)
+    PASS_REGULAR_EXPRESSION "texthom_warm: step 2/2.*texthom_heads: refit on 2 batches.*export: wrote .*smoke.t2h.gguf" TIMEOUT 900)
   # The refiner retrained alone on the smoke file's stages 3-6 (--stages-from, which gives the
   # work folder its vocabulary), a file whose vocabulary is not the work folder's refused, and
   # a file this script did not make (the demo model) refused in a fresh folder.
@@ -99,7 +99,18 @@ if(T2H_PARITY_TESTS)
     --work ${T2H_TRAIN_SMOKE}/remotion --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --retrain-motion --bfloat16
     -o ${T2H_TRAIN_SMOKE}/remotion/remotion.t2h.gguf --force)
   set_tests_properties(train_default_smoke_retrain_motion PROPERTIES FIXTURES_REQUIRED train_smoke
-    PASS_REGULAR_EXPRESSION "texthom: step 3/3.*texthom_calm: step 2/2.*refiner: step 3/3.*export: wrote .*remotion.t2h.gguf" TIMEOUT 900)
+    PASS_REGULAR_EXPRESSION "texthom: step 3/3.*texthom_calm: step 2/2.*texthom_heads: refit.*refiner: step 3/3.*export: wrote .*remotion.t2h.gguf" TIMEOUT 900)
+  # The smoke file's motion stage with its heads refit, then the refiner on it; --refit-heads
+  # beside --retrain-motion (which refits anyway) refused.
+  add_test(NAME train_default_smoke_refit_heads COMMAND ${PY} ${TOOLS}/train_default.py --size smoke
+    --work ${T2H_TRAIN_SMOKE}/reheads --stages-from ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --refit-heads
+    -o ${T2H_TRAIN_SMOKE}/reheads/reheads.t2h.gguf --force)
+  set_tests_properties(train_default_smoke_refit_heads PROPERTIES FIXTURES_REQUIRED train_smoke
+    PASS_REGULAR_EXPRESSION "texthom_heads: refit on 2 batches.*refiner: step 3/3.*export: wrote .*reheads.t2h.gguf" TIMEOUT 900)
+  t2h_expect_failure(train_default_refit_heads_with_retrain 1 "--refit-heads is for the motion stage of --stages-from FILE"
+    ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/reheads --stages-from
+    ${T2H_TRAIN_SMOKE}/smoke.t2h.gguf --retrain-motion --refit-heads -o ${T2H_TRAIN_SMOKE}/reheads/never.t2h.gguf)
+  set_tests_properties(train_default_refit_heads_with_retrain PROPERTIES FIXTURES_REQUIRED train_smoke)
   t2h_expect_failure(train_default_retrain_motion_alone 1 "--retrain-motion needs --stages-from FILE"
     ${PY} ${TOOLS}/train_default.py --size smoke --work ${T2H_TRAIN_SMOKE}/remotion --retrain-motion
     -o ${T2H_TRAIN_SMOKE}/remotion/never.t2h.gguf)

@@ -11,7 +11,7 @@ stage is skipped, a running one continues from its last snapshot, to the same re
   3. text      CLIP's text tower architecture on it (train/text_encoder.py)
   4. length    the length CVAE; 5. contact: PointNet + the contact CVAE (train/cvaes.py)
   6. motion    the diffusion transformer: a warm-up on direction-naming passes, the denoising
-               phase, its calming phase (train/motion.py)
+               phase, its calming phase, its hand heads refit (train/motion.py)
   7. refiner   the hand refiner on motion sampled by the diffusion model (train/refine.py)
   8. export    the release's checkpoint files -> weights_tools/convert.py (--dataset synth)
                with the open hand, the object catalogue (one mesh per category) and the
@@ -22,7 +22,9 @@ stage is skipped, a running one continues from its last snapshot, to the same re
 --stages-from FILE takes stages 3-6 (text, length, contact, motion) from a weight file this
 script made (with its vocabulary; the data must come out of the same seed and size) and
 trains the refiner alone on them; the manifest keeps the file's records of those stages.
-With --retrain-motion the motion stage is trained anew as well. --bfloat16 runs the motion
+With --retrain-motion the motion stage is trained anew as well; with --refit-heads the
+file's motion stage keeps its encoder and has its hand heads refit (the last phase of its
+training) before the refiner trains on it. --bfloat16 runs the motion
 stage's encoder matmuls in bfloat16 (1.85x faster steps with AVX512-BF16; not the shipped recipe).
 
 --size smoke trains tiny networks for a few steps on a tiny dataset (the test of this
@@ -52,16 +54,16 @@ from synth import dataset, hand as handlib, objects  # noqa: E402
 from train import bpe, cvaes, data as datalib, kinematics, loop, motion, refine, text_encoder  # noqa: E402
 
 SIZES = {
-    # Sized for 70-90 minutes on 2 cores (18-20 December: data 3, text 3, length 0.3, contact 3,
-    # motion 40 + 3.5 calming, refiner 18): the diffusion transformer gets most of it.
+    # Sized for about 85 minutes on 2 cores with --bfloat16 (data 3.6, text 3, length 0.3, contact 2.9;
+    # motion 1.3 warm-up + 42 + 3.2 calming + 1 head refit, refiner 26): the diffusion transformer gets most of it.
     "default": dict(count=10000, text_width=256, text_layers=4, embed_dim=256, text_steps=500, text_batch=128,
                     length_steps=3000, length_batch=256, contact_steps=300, contact_batch=16,
                     d=192, layers=4, ffn=384, heads=4, warm_steps=100, motion_steps=1800, motion_batch=32,
-                    calm_steps=150, rd=128, rlayers=2, rffn=256, refiner_steps=1200, refiner_batch=8),
+                    calm_steps=150, head_batches=48, rd=128, rlayers=2, rffn=256, refiner_steps=1200, refiner_batch=8),
     "smoke": dict(count=120, text_width=64, text_layers=1, embed_dim=32, text_steps=3, text_batch=8,
                   length_steps=3, length_batch=8, contact_steps=3, contact_batch=2,
                   d=32, layers=1, ffn=64, heads=2, warm_steps=2, motion_steps=3, motion_batch=4,
-                  calm_steps=2, rd=32, rlayers=1, rffn=64, refiner_steps=3, refiner_batch=2),
+                  calm_steps=2, head_batches=2, rd=32, rlayers=1, rffn=64, refiner_steps=3, refiner_batch=2),
 }
 SHIPPED_SIZE = 3  # the catalogue's mesh of each category: a training size (objects.HELDOUT_SIZES are 2, 5)
 
@@ -128,24 +130,31 @@ def train_stages(work, size, seed, tokenizer, catalogue, train):
 
 
 def train_motion(work, size, seed, data, global_feat, hands, bfloat16=False):
-    """Stage 6, the diffusion transformer, in its three phases (train/motion.py): (network,
+    """Stage 6, the diffusion transformer, in its four phases (train/motion.py): (network,
     {stage: record}). The network trains on c_text with its direction component amplified
-    and takes c_text as it is once that is folded into its weights."""
+    and takes c_text as it is once that is folded into its weights; its hand heads are
+    refit after that, on c_text as it is."""
     texthom = motion.build(size["d"], size["layers"], size["ffn"], size["heads"], size["embed_dim"])
     axis, directed = motion.direction_axis(data)
     records = {}
+    trained_on = data
     if axis is not None:
-        data = motion.amplified(data, axis)
-        records["texthom_warm"] = motion.warm(work, texthom, data, global_feat, directed, size["warm_steps"],
+        trained_on = motion.amplified(data, axis)
+        records["texthom_warm"] = motion.warm(work, texthom, trained_on, global_feat, directed, size["warm_steps"],
                                               size["motion_batch"], seed, bfloat16=bfloat16)
     else:
         loop.log("texthom_warm", "the data names no pass direction both ways: no warm-up, no direction term")
     for stage, steps, calm in (("texthom", "motion_steps", False), ("texthom_calm", "calm_steps", True)):
-        records[stage] = motion.train(work, texthom, data, global_feat, hands, size[steps], size["motion_batch"], seed,
-                                      calm=calm, bfloat16=bfloat16, directed=directed)
+        records[stage] = motion.train(work, texthom, trained_on, global_feat, hands, size[steps], size["motion_batch"],
+                                      seed, calm=calm, bfloat16=bfloat16, directed=directed)
     if axis is not None:
         motion.fold_amplification(texthom, axis)
+    records["texthom_heads"] = refit_heads(texthom, size, seed, data, global_feat)
     return texthom, records
+
+
+def refit_heads(texthom, size, seed, data, global_feat):
+    return motion.refit_heads(texthom, data, global_feat, size["head_batches"], size["motion_batch"], seed)
 
 
 def read_stages_file(path):
@@ -167,9 +176,8 @@ def stages_from_file(file, path, tokenizer, train):
                          "(a work directory of another run?)")
     models = load.load_models(file)
     old = json.loads(file.value("text2hoi.training.manifest"))
-    records = {k: dict(old["stages"][k], taken_from=os.path.basename(path))
-               for k in ("text_encoder", "seq_cvae", "contact", "texthom_warm", "texthom", "texthom_calm")
-               if k in old["stages"]}
+    stages = ("text_encoder", "seq_cvae", "contact", "texthom_warm", "texthom", "texthom_calm", "texthom_heads")
+    records = {k: dict(old["stages"][k], taken_from=os.path.basename(path)) for k in stages if k in old["stages"]}
     # Where those stages were trained: the file's own run (and any it was taken from).
     records["origin"] = {k: old[k] for k in ("command", "date", "machine", "stages_from") if k in old}
     data = datalib.MotionData(train, text_encoder.encode(models.clip, tokenizer, [str(t) for t in train.a["text"]]))
@@ -214,6 +222,8 @@ def main(argv=None):
                    "weight file (made by this script) and train the refiner alone")
     p.add_argument("--retrain-motion", action="store_true", help="with --stages-from: train the motion stage anew "
                    "too (only text, length and contact come from FILE)")
+    p.add_argument("--refit-heads", action="store_true", help="with --stages-from: refit the hand heads of the "
+                   "file's motion stage (its training's last phase) before the refiner trains")
     p.add_argument("--bfloat16", action="store_true", help="run the motion stage's encoder matmuls in bfloat16: "
                    "its steps 1.85x faster on a CPU with AVX512-BF16 (not the shipped file's recipe; "
                    "models/QUALITY.md)")
@@ -221,6 +231,9 @@ def main(argv=None):
     if args.retrain_motion and not args.stages_from:
         raise SystemExit("train_default: --retrain-motion needs --stages-from FILE (without it every stage is "
                          "trained)")
+    if args.refit_heads and (not args.stages_from or args.retrain_motion):
+        raise SystemExit("train_default: --refit-heads is for the motion stage of --stages-from FILE (a motion stage "
+                         "trained here, --retrain-motion or none, has its heads refit anyway)")
     if args.bfloat16 and args.stages_from and not args.retrain_motion:
         raise SystemExit("train_default: --bfloat16 is the motion stage's training, which --stages-from FILE alone "
                          "does not run (add --retrain-motion)")
@@ -251,6 +264,8 @@ def main(argv=None):
     if texthom is None or args.retrain_motion:
         texthom, motion_records = train_motion(work, size, args.seed, data, global_feat, hands, args.bfloat16)
         records.update(motion_records)
+    elif args.refit_heads:
+        records["texthom_heads"] = refit_heads(texthom, size, args.seed, data, global_feat)
     refiner = refine.build(size["rd"], size["rlayers"], size["rffn"], size["heads"], data.objects.points.shape[1])
     records["refiner"] = refine.train(work, refiner, texthom.eval(), data, global_feat, hands,
                                       size["refiner_steps"], size["refiner_batch"], args.seed)

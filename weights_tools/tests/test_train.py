@@ -8,7 +8,8 @@ tiny batch and the motion losses vanish for a perfect prediction; L_dm over the 
 equals the dense masked mean; bfloat16 matmuls apply inside their block only; the refiner's must-hold
 frames are those where the object moves faster than 3 cm/s; time warping matches equal
 object motions frame by frame and a later motion at the same heights; the refiner's
-initialisation standardises the hand's input features and starts from the coarse hand.
+initialisation standardises the hand's input features and starts from the coarse hand; the
+motion stage's hand heads refit are their least-squares fit on the encoder's outputs.
 
 Run:  /usr/bin/python3 -m unittest weights_tools/tests/test_train.py      (~20 s)
 """
@@ -353,6 +354,61 @@ class DirectionTest(unittest.TestCase):
         self.assertGreater(float((trained[2] - plain[2]).abs().max()), 1e-3)  # the amplification matters
         for a, b in zip(trained, folded):
             torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+
+
+class HeadRefitTest(unittest.TestCase):
+    """refit_heads: each hand head becomes the least-squares fit of x0 on its inputs (its bias
+    perturbed fits the batches worse), which the gradient-trained head was not (the error
+    falls); the encoder and the object head are untouched."""
+
+    class Data:
+        """Batches of a tiny MotionData: x0's translations a fixed function of the frame (a
+        hand that reaches), the rest noise."""
+
+        def batch(self, rng, size):
+            frames = 12
+            gen = torch.Generator().manual_seed(int(rng.integers(1 << 30)))
+            reach = torch.linspace(0.3, 0.0, frames)[None, :, None].expand(size, frames, 3)
+            x = {k: 0.1 * torch.randn(size, frames, n, generator=gen) for k, n in (("x_lhand", 99), ("x_rhand", 99),
+                                                                                 ("x_obj", 10))}
+            for k in x:
+                x[k][..., :3] += reach
+            valid = torch.arange(frames)[None] < torch.randint(6, frames + 1, (size, 1), generator=gen)
+            return dict(x, valid=valid, valid_l=valid, valid_r=valid, obj=torch.zeros(size, dtype=torch.long),
+                        contact=torch.zeros(size, 1024), scale=torch.ones(size), centroid=torch.zeros(size, 3),
+                        c_text=torch.randn(size, 8, generator=gen))
+
+    def fit_error(self, net, data, seed, batches):
+        """Sum of squared errors of the hand heads on refit_heads' own batches."""
+        total = 0.0
+        for step in range(batches):
+            rng, gen = loop.step_generators(seed, "texthom_heads", step)
+            b = data.batch(rng, 4)
+            with torch.no_grad():
+                preds, _ = motion.noised_prediction(net.eval(), motion.Schedule(), b, torch.zeros(1, 1024), gen)
+            total += sum(float(((p - b[k]) ** 2)[b[m]].sum()) for p, k, m in zip(
+                preds, ("x_lhand", "x_rhand"), ("valid_l", "valid_r")))
+        return total
+
+    def test_heads_become_the_least_squares_fit(self):
+        net = motion.build(16, 1, 32, 2, 8)
+        data = self.Data()
+        refit = ("out_fc_lhand.", "out_fc_rhand.")
+        kept = {k: v.clone() for k, v in net.state_dict().items() if not k.startswith(refit)}
+        record = motion.refit_heads(net, data, torch.zeros(1, 1024), 6, 4, seed=5)
+        for key in ("x_lhand", "x_rhand"):
+            self.assertLess(record["final"][f"{key} after"], 0.5 * record["final"][f"{key} before"])
+        for k, v in net.state_dict().items():
+            if not k.startswith(refit):
+                torch.testing.assert_close(v, kept[k], rtol=0, atol=0)
+        best = self.fit_error(net, data, 5, 6)
+        gen = torch.Generator().manual_seed(2)
+        for head in (net.out_fc_lhand.fc, net.out_fc_rhand.fc):
+            with torch.no_grad():
+                delta = 1e-2 * torch.randn(head.bias.shape, generator=gen)
+                head.bias.add_(delta)
+                self.assertGreater(self.fit_error(net, data, 5, 6), best)
+                head.bias.sub_(delta)
 
 
 class RefinerInitTest(unittest.TestCase):

@@ -16,12 +16,14 @@ x0 prediction, t uniform, condition dropout 0.1, losses on valid frames only:
             1024 posed points), where the ground-truth distance is below 2 cm
     L_ro    MSE of the hand-object relative rotation R_obj^T R_hand (global orientation)
 
-Three phases: a warm-up on the passes that name a direction (stage "texthom_warm", below),
+Four phases: a warm-up on the passes that name a direction (stage "texthom_warm", below),
 then the network learns to denoise without L_acc (w_acc = 0, lr LR on a cosine schedule;
 with L_acc from the start it first learnt a mean motion and was far behind after 1800
 steps), then a short calming phase (stage "texthom_calm") fine-tunes it with w_acc at a
-constant CALM_LR. With ``bfloat16`` all run the encoder layers' matmuls in bfloat16
-(bfloat16_matmuls; train_default.py --bfloat16).
+constant CALM_LR, and last the two hand heads are refit in closed form on what the
+encoder outputs (stage "texthom_heads", refit_heads: the hands' translations the phases
+before leave tens of centimetres off). With ``bfloat16`` the first three run the encoder
+layers' matmuls in bfloat16 (bfloat16_matmuls; train_default.py --bfloat16).
 
 The object condition F = [PointNet global feature | ground-truth contact map | scale |
 centroid] (the sampled contact map replaces the ground truth at inference), the text
@@ -46,6 +48,7 @@ Three things make it learnt:
 
 import contextlib
 import copy
+import time
 
 import numpy as np
 import torch
@@ -57,8 +60,8 @@ from reference.texthom import TextHOM
 from . import loop, text_encoder
 
 __all__ = ["object_condition", "global_features", "build", "direction_axis", "amplified",
-           "fold_amplification", "warm", "train", "noised_prediction", "masked_mse", "velocity_mse",
-           "acceleration_mse", "path_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
+           "fold_amplification", "warm", "train", "head_inputs", "refit_heads", "noised_prediction", "masked_mse",
+           "velocity_mse", "acceleration_mse", "path_mse", "feature_weights", "OBJECT_CONVENTION", "RECIPE"]
 
 OBJECT_CONVENTION = "arctic"  # p' = R p + t, the top part first turned about (0, 0, -1): our generator's posing
 CONTACT_DISTANCE = 0.02
@@ -73,6 +76,8 @@ DIRECTION_GAIN = 3.0  # c_text's component along the direction axis, x this (amp
 DIRECTION_WARM_LR = 1e-3  # the warm-up phase (warm): L_path on direction-naming passes alone, lr constant
 DIRECTION_WEIGHT = 30.0  # in both phases after it, L_path of DIRECTION_BATCH direction-naming passes x this
 DIRECTION_BATCH = 16
+HEAD_RIDGE = 1e-2  # refit_heads' ridge (its features: ~60 000 frames of 384)
+HEAD_SMOOTHING = (0.5, 1.0)  # refit_heads' weights of the hands' first and second frame differences
 VELOCITY_WEIGHT = 2.0  # w_vel
 ACCELERATION_WEIGHT = 5.0  # w_acc of the calming phase (the shipped file's); 9 stopped the object in a whole run (QUALITY.md)
 # w_path: an object left where it starts costs 0.41 on the training set (L_diff ends near 0.1). Whole runs moved
@@ -88,7 +93,10 @@ DENOISE_RECIPE = (f"L_diff (translations x{TRANSLATION_WEIGHT:g}) + {VELOCITY_WE
                   f"N(0, {HEAD_TRANSLATION_STD:g}), inputs x{INPUT_GAIN:g} and translation inputs "
                   f"x{TRANSLATION_GAIN:g} more")
 CALM_RECIPE = f"+ {ACCELERATION_WEIGHT:g} L_acc at lr {CALM_LR:.0e} constant (texthom_calm)"
-RECIPE = f"{WARM_RECIPE}; then {DENOISE_RECIPE}; then {CALM_RECIPE}"  # the manifest's words
+HEADS_RECIPE = (f"the hand heads refit by ridge least squares (ridge {HEAD_RIDGE:g}; frame differences x"
+                f"{HEAD_SMOOTHING[0]:g}, second x{HEAD_SMOOTHING[1]:g}) on the encoder's outputs, weights float16, "
+                "bias fit to them (texthom_heads)")
+RECIPE = f"{WARM_RECIPE}; then {DENOISE_RECIPE}; then {CALM_RECIPE}; then {HEADS_RECIPE}"  # the manifest's words
 
 
 def object_condition(global_feat, contact, scale, centroid):
@@ -273,6 +281,93 @@ def warm(work, model, data, global_feat, directed, steps, batch, seed, bfloat16=
     with encoder_precision(model, bfloat16):
         return loop.run(work, "texthom_warm", model, optimizer, steps, step_fn, seed, log_every=25,
                         recipe=f"{WARM_RECIPE}, batch {batch}{precision}")
+
+
+def head_inputs(model, schedule, b, global_feat, gen):
+    """([B, L, F] inputs of the left and right hand heads, t) of the model (eval mode, no
+    gradient) on the batch noised at random t, as ``noised_prediction`` noises it."""
+    heads = (model.out_fc_lhand.fc, model.out_fc_rhand.fc)
+    seen = []
+    hooks = [h.register_forward_pre_hook(lambda module, args: seen.append(args[0].transpose(0, 1))) for h in heads]
+    try:
+        with torch.no_grad():
+            _, t = noised_prediction(model, schedule, b, global_feat, gen)
+    finally:
+        for hook in hooks:
+            hook.remove()
+    return seen, t
+
+
+def refit_heads(model, data, global_feat, batches, batch, seed, storage=torch.float16):
+    """The last phase (stage "texthom_heads"): each hand head, a linear layer, set to the
+    ridge least-squares fit of x0 on its inputs over ``batches`` training batches noised at
+    random t as in training, the encoder as trained, with the frame differences of its
+    output weighted HEAD_SMOOTHING (first, second) as L_vel and L_acc weigh them. Gradient
+    steps leave the hand heads far from that fit: the encoder's outputs vary little between
+    frames (a per-dimension std of ~0.12 after its last LayerNorm), so reading metres from
+    them takes weights ~25x those Adam had reached, and the shipped network of 21 December
+    put every hand on the object from the first frame, some 35 cm from the rest pose every
+    sequence starts in (models/QUALITY.md). The object head stays as trained: refit, it made
+    the object creep (moving on 76 % of the frames, the data 34 %), and smoothed to the
+    data's share its path halved. The weights are rounded to ``storage`` (train_default's
+    files store float16) and the bias fit after. Returns the stage's record: the heads' MSE
+    (over valid frames and features) on ``batches`` other batches before and after."""
+    t0 = time.time()
+    schedule = Schedule()
+    model.eval()
+    agents = (("x_lhand", "valid_l", model.out_fc_lhand.fc), ("x_rhand", "valid_r", model.out_fc_rhand.fc))
+
+    def passes(stage, smooth=False):
+        """Per batch and head, (rows [N, F + 1], targets [N, O]): the valid frames, then with
+        ``smooth`` their frame differences of each order, weighted as in training."""
+        for step in range(batches):
+            rng, gen = loop.step_generators(seed, stage, step)
+            b = data.batch(rng, batch)
+            inputs, _ = head_inputs(model, schedule, b, global_feat, gen)
+            rows = []
+            for h, (key, mask, _) in zip(inputs, agents):
+                x = torch.cat([h, h.new_ones(h.shape[:2] + (1,))], 2).double()
+                y, m = b[key].double(), b[mask]
+                xs, ys = [x[m]], [y[m]]
+                for weight in HEAD_SMOOTHING if smooth else ():
+                    x, y, m = x[:, 1:] - x[:, :-1], y[:, 1:] - y[:, :-1], m[:, 1:] & m[:, :-1]
+                    scale = weight ** 0.5
+                    xs.append(scale * x[m])
+                    ys.append(scale * y[m])
+                rows.append((torch.cat(xs), torch.cat(ys)))
+            yield rows
+
+    def errors(stage):
+        sums = np.zeros(len(agents))
+        counts = np.zeros(len(agents))
+        for rows in passes(stage):
+            for k, ((x, y), (_, _, head)) in enumerate(zip(rows, agents)):
+                w = torch.cat([head.weight.T, head.bias[None]], 0).double()
+                sums[k] += float(((x @ w - y) ** 2).sum())
+                counts[k] += y.numel()
+        return {key: float(s / max(c, 1)) for (key, _, _), s, c in zip(agents, sums, counts)}
+
+    before = errors("texthom_heads_check")
+    gram = [0.0] * len(agents)
+    cross = [0.0] * len(agents)
+    for rows in passes("texthom_heads", smooth=True):
+        for k, (x, y) in enumerate(rows):
+            gram[k] = gram[k] + x.T @ x
+            cross[k] = cross[k] + x.T @ y
+    with torch.no_grad():
+        for (_, _, head), g, c in zip(agents, gram, cross):
+            w = torch.linalg.solve(g + HEAD_RIDGE * torch.eye(len(g), dtype=g.dtype), c)
+            # The weights as the file stores them, and the bias fit to those: rounded alone,
+            # weights this large moved the hands' translations by up to 5 mm.
+            weight = w[:-1].T.to(storage).double()
+            head.weight.copy_(weight)
+            head.bias.copy_((c[-1] - weight @ g[-1, :-1]) / g[-1, -1])
+    after = errors("texthom_heads_check")
+    final = {f"{key} {when}": v for when, e in (("before", before), ("after", after)) for key, v in e.items()}
+    record = {"steps": batches, "seconds": round(time.time() - t0, 1), "history": [], "final": final}
+    loop.log("texthom_heads", "refit on %d batches; MSE before -> after: %s" % (batches, ", ".join(
+        f"{key} {before[key]:.4g} -> {after[key]:.4g}" for key in before)))
+    return record
 
 
 def train(work, model, data, global_feat, hands, steps, batch, seed, calm=False, points_per_step=256,
