@@ -284,18 +284,18 @@ def warm(work, model, data, global_feat, directed, steps, batch, seed, bfloat16=
 
 
 def head_inputs(model, schedule, b, global_feat, gen):
-    """([B, L, F] inputs of the left and right hand heads, t) of the model (eval mode, no
+    """[B, L, F] inputs of the left and right hand heads of the model (eval mode, no
     gradient) on the batch noised at random t, as ``noised_prediction`` noises it."""
     heads = (model.out_fc_lhand.fc, model.out_fc_rhand.fc)
     seen = []
     hooks = [h.register_forward_pre_hook(lambda module, args: seen.append(args[0].transpose(0, 1))) for h in heads]
     try:
         with torch.no_grad():
-            _, t = noised_prediction(model, schedule, b, global_feat, gen)
+            noised_prediction(model, schedule, b, global_feat, gen)
     finally:
         for hook in hooks:
             hook.remove()
-    return seen, t
+    return seen
 
 
 def refit_heads(model, data, global_feat, batches, batch, seed, storage=torch.float16):
@@ -323,7 +323,7 @@ def refit_heads(model, data, global_feat, batches, batch, seed, storage=torch.fl
         for step in range(batches):
             rng, gen = loop.step_generators(seed, stage, step)
             b = data.batch(rng, batch)
-            inputs, _ = head_inputs(model, schedule, b, global_feat, gen)
+            inputs = head_inputs(model, schedule, b, global_feat, gen)
             rows = []
             for h, (key, mask, _) in zip(inputs, agents):
                 x = torch.cat([h, h.new_ones(h.shape[:2] + (1,))], 2).double()
@@ -337,17 +337,22 @@ def refit_heads(model, data, global_feat, batches, batch, seed, storage=torch.fl
                 rows.append((torch.cat(xs), torch.cat(ys)))
             yield rows
 
-    def errors(stage):
-        sums = np.zeros(len(agents))
-        counts = np.zeros(len(agents))
-        for rows in passes(stage):
-            for k, ((x, y), (_, _, head)) in enumerate(zip(rows, agents)):
-                w = torch.cat([head.weight.T, head.bias[None]], 0).double()
-                sums[k] += float(((x @ w - y) ** 2).sum())
-                counts[k] += y.numel()
-        return {key: float(s / max(c, 1)) for (key, _, _), s, c in zip(agents, sums, counts)}
+    def weights():
+        return [torch.cat([head.weight.T, head.bias[None]], 0).detach().double() for _, _, head in agents]
 
-    before = errors("texthom_heads_check")
+    def errors(weight_sets):
+        """{key: MSE} of each of ``weight_sets`` ([per head [F + 1, O]]) on the check batches,
+        read once for all of them."""
+        sums = np.zeros((len(weight_sets), len(agents)))
+        counts = np.zeros(len(agents))
+        for rows in passes("texthom_heads_check"):
+            for k, (x, y) in enumerate(rows):
+                for j, ws in enumerate(weight_sets):
+                    sums[j, k] += float(((x @ ws[k] - y) ** 2).sum())
+                counts[k] += y.numel()
+        return [{key: float(s / max(c, 1)) for (key, _, _), s, c in zip(agents, row, counts)} for row in sums]
+
+    trained = weights()
     gram = [0.0] * len(agents)
     cross = [0.0] * len(agents)
     for rows in passes("texthom_heads", smooth=True):
@@ -362,7 +367,7 @@ def refit_heads(model, data, global_feat, batches, batch, seed, storage=torch.fl
             weight = w[:-1].T.to(storage).double()
             head.weight.copy_(weight)
             head.bias.copy_((c[-1] - weight @ g[-1, :-1]) / g[-1, -1])
-    after = errors("texthom_heads_check")
+    before, after = errors([trained, weights()])
     final = {f"{key} {when}": v for when, e in (("before", before), ("after", after)) for key, v in e.items()}
     record = {"steps": batches, "seconds": round(time.time() - t0, 1), "history": [], "final": final}
     loop.log("texthom_heads", "refit on %d batches; MSE before -> after: %s" % (batches, ", ".join(
