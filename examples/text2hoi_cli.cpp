@@ -34,8 +34,20 @@ const char* usage =
     "                         " T2H_DEFAULT_WEIGHTS " or " T2H_SOURCE_WEIGHTS ")\n"
     "      --object NAME      an object of the weight file's catalogue (default: chosen from\n"
     "                         TEXT by similarity among the catalogue's names)\n"
-    "      --object MESH      or a mesh file, .obj, .ply or .glb, in metres (at most\n"
-    "                         512 MiB and 16 Mi vertices; an OBJ's group \"top\" = a lid)\n"
+    "      --object MESH      or a mesh file, .obj, .ply or .glb (at most 512 MiB and\n"
+    "                         16 Mi vertices; an OBJ's group \"top\" = a lid), placed the way\n"
+    "                         the catalogue's objects are: turned upright, scaled to a\n"
+    "                         graspable size when its own is not, standing on the table (a\n"
+    "                         note says what was done; the JSON records the transform)\n"
+    "      --up AXIS          the mesh's up axis: x, y, z, -x, -y or -z (default: +y for\n"
+    "                         .obj and .ply, what Blender, Maya and 3ds Max export; .glb is\n"
+    "                         +y by the glTF spec)\n"
+    "      --units U          the mesh's unit: m, cm, mm or in (default: metres when that is\n"
+    "                         a graspable size, 3 to 60 cm, else cm or mm when one is, else\n"
+    "                         --fit 0.15)\n"
+    "      --fit SIZE         scale the mesh so that its longest side is SIZE metres\n"
+    "                         (0.005 … 2)\n"
+    "      --keep-placement   keep the mesh file's numbers exactly (metres, the model's frame)\n"
     "      --seed N           random seed, 0 … 2^64-1 (default 0): same seed, same result\n"
     "      --frames N         motion length in frames, 1 … the model's maximum (default:\n"
     "                         predicted from TEXT)\n"
@@ -153,7 +165,7 @@ int generate(int argc, char** argv) {
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
     if (arg == "--weights" || arg == "--object" || arg == "--seed" || arg == "--frames" || arg == "--hand" || arg == "--out" ||
         arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta" ||
-        arg == "--threads" || arg == "--guidance") {
+        arg == "--threads" || arg == "--guidance" || arg == "--up" || arg == "--units" || arg == "--fit") {
       const char* v = value();
       if (!v) return bad_usage(arg + " needs a value");
       if (arg == "--weights") weights = v;
@@ -198,6 +210,23 @@ int generate(int argc, char** argv) {
           return bad_usage("--threads must be a whole number 0 … " + std::to_string(t2h::Pipeline::max_threads) + ", got '" + v + "'");
         options.threads = static_cast<int>(threads);
       }
+      if (arg == "--up") {
+        t2h::Result<t2h::Axis> up = t2h::parse_axis(v);
+        if (!up) return bad_usage("--up: " + up.status().message());
+        options.object.placement.up = *up;
+      }
+      if (arg == "--units") {
+        t2h::Result<t2h::LengthUnit> units = t2h::parse_length_unit(v);
+        if (!units) return bad_usage("--units: " + units.status().message());
+        options.object.placement.units = *units;
+      }
+      if (arg == "--fit") {
+        char* end = nullptr;
+        const double size = std::strtod(v, &end);
+        if (end == v || *end != '\0' || !(size >= t2h::min_fit && size <= t2h::max_fit))
+          return bad_usage(std::string("--fit must be a size in metres, 0.005 … 2, got '") + v + "'");
+        options.object.placement.fit = size;
+      }
       if (arg == "--hand") {
         const std::string h = v;
         if (h == "left") options.hand = t2h::HandType::left;
@@ -209,6 +238,8 @@ int generate(int argc, char** argv) {
       options.refine = false;
     } else if (arg == "--no-settle") {
       options.settle = false;
+    } else if (arg == "--keep-placement") {
+      options.object.placement.keep = true;
     } else if (arg == "--force") {
       force = true;
     } else if (arg == "--quiet") {
@@ -223,6 +254,14 @@ int generate(int argc, char** argv) {
     }
   }
   if (!have_text) return bad_usage("generate needs a TEXT");
+  const t2h::PlacementOptions& placement = options.object.placement;
+  const bool placement_asked = placement.keep || placement.up || placement.units || placement.fit != 0;
+  if (placement.keep && (placement.up || placement.units || placement.fit != 0))
+    return bad_usage("--keep-placement keeps the file's numbers: it excludes --up, --units and --fit");
+  if (placement.units && placement.fit != 0) return bad_usage("give --units or --fit, not both");
+  const bool object_is_file = has_extension(object, ".obj") || has_extension(object, ".ply") || has_extension(object, ".glb");
+  if (placement_asked && !object_is_file)
+    return bad_usage("--up, --units, --fit and --keep-placement apply to a mesh file given with --object");
   if (!has_extension(out, ".glb")) return bad_usage("--out must name a .glb file, got '" + out + "'");
   if (!json.empty() && t2h::detail::same_file(out, json))
     return bad_usage("--out and --json name the same file ('" + out + "', '" + json + "'): give each its own");
@@ -237,7 +276,7 @@ int generate(int argc, char** argv) {
   if (!model) return fail(model.status().message());
   const t2h::Pipeline& pipeline = model->pipeline();
   t2h::TriangleMesh mesh;
-  if (has_extension(object, ".obj") || has_extension(object, ".ply") || has_extension(object, ".glb")) {
+  if (object_is_file) {
     t2h::Result<t2h::TriangleMesh> loaded = t2h::load_mesh(object);
     if (!loaded) return fail(loaded.status().message());
     mesh = std::move(*loaded);
@@ -271,6 +310,7 @@ int generate(int argc, char** argv) {
 
   t2h::Result<t2h::Generation> g = model->generate(options);
   if (!g) return fail(g.status().message());
+  for (const std::string& notice : g->notices) std::fprintf(stderr, "text2hoi: note: %s\n", notice.c_str());
   std::fprintf(stderr, "hand type: %s; object: %s; length: %lld frames (%.1f s); %.1f s in all\n", t2h::hand_type_name(g->hand_type),
                g->object_name.empty() ? object.c_str() : g->object_name.c_str(), static_cast<long long>(g->frames),
                double(g->frames) / pipeline.fps(), g->timings.total / 1000);

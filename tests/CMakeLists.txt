@@ -39,6 +39,12 @@ add_test(NAME weights COMMAND test_weights --test-suite-exclude=roundtrip)
 t2h_unit_test(test_mesh_io unit/test_mesh_io.cpp)
 add_test(NAME mesh_io COMMAND test_mesh_io)
 
+t2h_unit_test(test_placement unit/test_placement.cpp)
+add_test(NAME placement COMMAND test_placement)
+
+t2h_unit_test(test_hold unit/test_hold.cpp)
+add_test(NAME hold COMMAND test_hold)
+
 t2h_unit_test(test_gltf unit/test_gltf.cpp)
 add_test(NAME gltf COMMAND test_gltf)
 set_tests_properties(gltf PROPERTIES FIXTURES_SETUP gltf_files)
@@ -125,6 +131,7 @@ if(T2H_PARITY_TESTS)
     ${PY} ${TOOLS}/train_default.py --size smoke --seed 1 --work ${T2H_TRAIN_SMOKE} -o ${T2H_TRAIN_SMOKE}/never.t2h.gguf)
   set_tests_properties(train_default_other_seed PROPERTIES FIXTURES_REQUIRED train_smoke)
   add_test(NAME evaluate COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_evaluate.py)
+  add_test(NAME plausibility COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_plausibility.py)
   add_test(NAME reference_state_dicts COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_reference_state_dicts.py)
   t2h_unit_test(test_ops unit/test_ops.cpp)
   add_test(NAME op_references COMMAND ${PY} ${TOOLS}/tests/make_op_references.py ${T2H_FIXTURES}/op_references.t2h.gguf)
@@ -289,6 +296,12 @@ if(T2H_BUILD_EXAMPLES AND T2H_PARITY_TESTS)
     --json ${T2H_TRAIN_SMOKE}/smoke.json --force --quiet)
   set_tests_properties(cli_generate_trained_smoke PROPERTIES FIXTURES_REQUIRED train_smoke
     PASS_REGULAR_EXPRESSION "hand type: (left|right|both); object: [a-z ]+; length: [0-9]+ frames")
+  # What a person sees (weights_tools/evaluate/plausibility.py) on the embedded default, a
+  # few paraphrased prompts at 20 DDIM steps, and the same rules on the smoke data's ground truth.
+  add_test(NAME plausibility_ci COMMAND ${PY} ${TOOLS}/evaluate_plausibility.py
+    --weights ${PROJECT_SOURCE_DIR}/models/text2hoi-default.t2h.gguf --cli $<TARGET_FILE:text2hoi_cli>
+    --data ${T2H_TRAIN_SMOKE}/data --subset ci --work ${T2H_FIXTURES}/plausibility_ci)
+  set_tests_properties(plausibility_ci PROPERTIES FIXTURES_REQUIRED train_smoke PASS_REGULAR_EXPRESSION " passed, 0 failed" TIMEOUT 600)
 endif()
 
 if(T2H_BUILD_EXAMPLES)
@@ -315,10 +328,17 @@ if(T2H_BUILD_EXAMPLES)
 s, r = (json.load(open(p)) for p in sys.argv[1:])
 assert r['right']['refined'] == s['right']['refined'], 'the refiner does not depend on settling'
 assert r['right']['params'] == r['right']['refined'], 'with --no-settle the output is the refiner output'
+assert r['object']['params'] == r['object']['coarse'], 'with --no-settle the object is the sampler output'
+assert r['object']['coarse'] == s['object']['coarse'], 'the sampler does not depend on holding'
+assert s['object']['params'] != s['object']['coarse'], 'holding moved nothing'
 moved = max(abs(a - b) for u, v in zip(s['right']['params'], s['right']['refined']) for a, b in zip(u, v))
 assert moved > 1e-3, 'settling moved nothing'
 print('settled: hand vectors moved up to %.4f' % moved)" ${T2H_DEFAULT_OUT}/pass.json ${T2H_DEFAULT_OUT}/raw.json)
   set_tests_properties(default_model_settled PROPERTIES FIXTURES_REQUIRED "default_model_glb;default_model_raw")
+  # A user's mesh in other units, up axes and formats placed as the catalogue's objects sit.
+  add_test(NAME cli_placement COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/cli_placement.py $<TARGET_FILE:text2hoi_cli>
+    ${T2H_FIXTURES}/cli_placement)
+  set_tests_properties(cli_placement PROPERTIES PASS_REGULAR_EXPRESSION " passed, 0 failed")
   add_test(NAME default_model_inspect COMMAND text2hoi_cli inspect ${PROJECT_SOURCE_DIR}/models/text2hoi-default.t2h.gguf)
   set_tests_properties(default_model_inspect PROPERTIES PASS_REGULAR_EXPRESSION "text2hoi\\.training\\.manifest")
 endif()

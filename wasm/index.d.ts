@@ -25,12 +25,34 @@ export interface InitOptions {
 export interface MeshInput {
   /** A catalogue name to report (optional with a mesh). */
   name?: string;
-  /** [V * 3] metres, the model's frame. */
+  /** [V * 3] in any unit and up axis: placed into the model's frame the way its catalogue's
+   *  objects sit (upright, a graspable size, on the table; include/text2hoi/placement.hpp). */
   vertices: Float32Array;
   /** [F * 3] indices into the vertices. */
   triangles: Uint32Array;
   /** Articulated models: [V], nonzero on the top part. */
   top?: Uint8Array;
+  /** The file format the mesh came from (parseMesh sets it): its default up axis, +Y for
+   *  all three (glTF's by its spec); absent: the model's own up. */
+  format?: 'obj' | 'ply' | 'glb';
+  /** The mesh's up axis: 'x', 'y', 'z', '-x', '-y' or '-z' (default: by format). */
+  up?: string;
+  /** The mesh's unit: 'm', 'cm', 'mm' or 'in' (default: automatic, when its size in metres is not graspable). */
+  units?: string;
+  /** Scale the mesh so that its longest side is this many metres (0.005 … 2). */
+  fit?: number;
+  /** Keep the numbers exactly as they are (metres, the model's frame). */
+  keepPlacement?: boolean;
+}
+
+/** What was applied to a caller's mesh: placed = scale · rotation · v + translation. */
+export interface Placement {
+  scale: number;
+  /** [9] row-major. */
+  rotation: Float64Array;
+  translation: Float64Array;
+  /** What was done, one sentence; '' when nothing. */
+  notice: string;
 }
 
 export interface GenerateOptions {
@@ -72,6 +94,10 @@ export interface HandResult {
   vertices: Float32Array;
   /** [frames * jointCount * 3] metres (MANO: 21 joints). */
   joints: Float32Array;
+  /** [frames] 1 where the hand grips the object (hold.hpp); empty when settle is false. */
+  holds: Uint8Array;
+  /** Its grip is on the lid (articulated objects). */
+  holdsLid: boolean;
   paramCount: number;
   vertexCount: number;
   jointCount: number;
@@ -90,7 +116,12 @@ export class Generation {
   readonly left: HandResult | null;
   readonly right: HandResult | null;
   /** params [frames * paramCount] object vectors [t | rot6d | angle if articulated]; points [N * 3] sampled, object frame. */
-  readonly object: { params: Float32Array; paramCount: number; points: Float32Array };
+  /** params: the object vectors as held (hold.hpp); coarse: the sampler's (what settle: false gives). */
+  readonly object: { params: Float32Array; coarse: Float32Array; paramCount: number; points: Float32Array; placement: Placement };
+  /** The verb the prompt names ('pick_up', 'pour', …, 'none'; verb.hpp). */
+  readonly verb: string;
+  /** What the generation did that was not asked for (e.g. the mesh's placement), one sentence each. */
+  readonly notices: string[];
   /** Per object point: probability [N] and contact [N] (1 or 0). */
   readonly contact: { probability: Float32Array; contact: Float32Array };
   /** CLIP's text feature. */
@@ -127,6 +158,10 @@ export interface ModelInfo {
 export class Model {
   readonly info: ModelInfo;
   objectMesh(name: string): { vertices: Float32Array; triangles: Uint32Array; top?: Uint8Array };
+  /** Where a generation would place `mesh`: the transform, the placed size (metres, the model's axes) and vertices. */
+  placeMesh(mesh: MeshInput): { placement: Placement; size: Float64Array; vertices: Float32Array };
+  /** The hand mesh in its rest pose (every rotation the identity), the model's frame: [V * 3]. */
+  restHand(side: 'right' | 'left'): Float32Array;
   handFaces(side: 'right' | 'left'): Uint32Array;
   /** Runs the whole generation synchronously (use a Web Worker in a page). */
   generate(options: GenerateOptions): Generation;
@@ -141,4 +176,4 @@ export function threadsUnavailable(): string | null;
 /** Loads a weight file from its bytes (copied once into the WebAssembly heap). */
 export function loadModel(bytes: Uint8Array | ArrayBuffer, options?: InitOptions): Promise<Model>;
 /** OBJ, PLY or GLB bytes → a mesh. */
-export function parseMesh(bytes: Uint8Array | ArrayBuffer, format: 'obj' | 'ply' | 'glb'): Promise<{ vertices: Float32Array; triangles: Uint32Array }>;
+export function parseMesh(bytes: Uint8Array | ArrayBuffer, format: 'obj' | 'ply' | 'glb'): Promise<{ vertices: Float32Array; triangles: Uint32Array; format: 'obj' | 'ply' | 'glb' }>;

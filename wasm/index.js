@@ -181,13 +181,40 @@ function nativeOptions(o, progress, maxThreads) {
   check(object !== null && typeof object === 'object', `options.object must be a catalogue name or {name?, vertices, triangles, top?}, got ${describe(o.object)}`);
   check(object.name === undefined || typeof object.name === 'string', `options.object.name must be a string, got ${describe(object.name)}`);
   const mesh = object.vertices !== undefined || object.triangles !== undefined;
-  if (mesh) {
-    check(object.vertices instanceof Float32Array, `options.object.vertices must be a Float32Array [V * 3], got ${describe(object.vertices)}`);
-    check(object.triangles instanceof Uint32Array, `options.object.triangles must be a Uint32Array [F * 3], got ${describe(object.triangles)}`);
-    check(object.top === undefined || object.top instanceof Uint8Array, `options.object.top must be a Uint8Array [V], got ${describe(object.top)}`);
-    for (const key of ['vertices', 'triangles', 'top']) if (object[key]) checkAttached(object[key], `options.object.${key}`);
-    check(object.vertices.length % 3 === 0 && object.triangles.length % 3 === 0, 'options.object.vertices and .triangles must hold whole triples');
-  }
+  return {
+    text: o.text,
+    objectName: object.name ?? '',
+    ...(mesh ? nativeMesh(object, 'options.object') : { vertices: null, triangles: null, top: null }),
+    ...nativeRun(o, progress, maxThreads),
+  };
+}
+
+// A caller's mesh and its placement options, checked, as the binding reads them.
+function nativeMesh(object, what) {
+  check(object !== null && typeof object === 'object', `${what} must be {vertices, triangles, …}, got ${describe(object)}`);
+  check(object.vertices instanceof Float32Array, `${what}.vertices must be a Float32Array [V * 3], got ${describe(object.vertices)}`);
+  check(object.triangles instanceof Uint32Array, `${what}.triangles must be a Uint32Array [F * 3], got ${describe(object.triangles)}`);
+  check(object.top === undefined || object.top instanceof Uint8Array, `${what}.top must be a Uint8Array [V], got ${describe(object.top)}`);
+  for (const key of ['vertices', 'triangles', 'top']) if (object[key]) checkAttached(object[key], `${what}.${key}`);
+  check(object.vertices.length % 3 === 0 && object.triangles.length % 3 === 0, `${what}.vertices and .triangles must hold whole triples`);
+  check(object.format === undefined || MESH_FORMATS.includes(object.format), `${what}.format must be 'obj', 'ply' or 'glb', got ${describe(object.format)}`);
+  for (const key of ['up', 'units']) check(object[key] === undefined || typeof object[key] === 'string', `${what}.${key} must be a string, got ${describe(object[key])}`);
+  check(object.fit === undefined || typeof object.fit === 'number', `${what}.fit must be a number (metres), got ${describe(object.fit)}`);
+  check(object.keepPlacement === undefined || typeof object.keepPlacement === 'boolean', `${what}.keepPlacement must be a boolean, got ${describe(object.keepPlacement)}`);
+  return {
+    vertices: object.vertices,
+    triangles: object.triangles,
+    top: object.top || null,
+    format: object.format || '',
+    up: object.up || '',
+    units: object.units || '',
+    fit: object.fit || 0,
+    keepPlacement: !!object.keepPlacement,
+  };
+}
+
+// The run's options (seed … threads, progress).
+function nativeRun(o, progress, maxThreads) {
   const seed = o.seed ?? 0;
   check((Number.isSafeInteger(seed) && seed >= 0) || (typeof seed === 'bigint' && seed >= 0n && seed < 2n ** 64n),
     `options.seed must be an integer 0 … 2^53 − 1 (or a BigInt below 2^64), got ${String(seed)}`);
@@ -203,11 +230,6 @@ function nativeOptions(o, progress, maxThreads) {
   const hand = o.hand ?? '';
   if (hand !== '' && !HANDS.includes(hand)) throw new Text2HOIError('invalid argument', `options.hand must be 'left', 'right' or 'both', got '${hand}'`);
   return {
-    text: o.text,
-    objectName: object.name ?? '',
-    vertices: mesh ? object.vertices : null,
-    triangles: mesh ? object.triangles : null,
-    top: mesh && object.top ? object.top : null,
     seed: String(seed),
     frames: o.frames ?? 0,
     hand,
@@ -280,6 +302,19 @@ export class Model extends Handle {
   objectMesh(name) {
     check(typeof name === 'string', `objectMesh() takes a name, got ${describe(name)}`);
     return guarded(this._module, () => fail(this._live('model').objectMesh(name)));
+  }
+
+  /** Where a generation would place the mesh {vertices, triangles, format?, up?, units?, fit?,
+   *  keepPlacement?} (as options.object): {placement, size [3] metres, vertices placed}. */
+  placeMesh(mesh) {
+    const native = nativeMesh(mesh, 'placeMesh(mesh): mesh');
+    return guarded(this._module, () => fail(this._live('model').placeMesh(native)));
+  }
+
+  /** The 'right' or 'left' hand mesh in its rest pose (the model's frame): [V * 3]. */
+  restHand(side) {
+    if (side !== 'right' && side !== 'left') throw new Text2HOIError('invalid argument', `restHand() takes 'right' or 'left', got '${side}'`);
+    return guarded(this._module, () => fail(this._live('model').restHand(side === 'right')));
   }
 
   /** The triangles of the 'right' or 'left' hand mesh, indices into a hand's vertices. */

@@ -10,7 +10,7 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 const $ = (id) => document.getElementById(id);
 const ui = {
   prompt: $('prompt'), examples: $('examples'), object: $('object'), meshFile: $('mesh-file'), meshInfo: $('mesh-info'),
-  upAxis: $('up-axis'), seed: $('seed'), steps: $('steps'), hand: $('hand'), sampler: $('sampler'), generate: $('generate'),
+  meshUp: $('mesh-up'), meshUnits: $('mesh-units'), seed: $('seed'), steps: $('steps'), hand: $('hand'), sampler: $('sampler'), generate: $('generate'),
   cancel: $('cancel'), progress: $('progress'), status: $('status'), downloadGlb: $('download-glb'), downloadJson: $('download-json'),
   summary: $('summary'), threads: $('threads'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
 };
@@ -122,8 +122,55 @@ function frameView({ box, floor }) {
   key.shadow.camera.updateProjectionMatrix();
 }
 
+// What the view shows before a generation: the uploaded mesh as it will be placed, with a
+// right hand in its rest pose lying palm down beside it for scale.
+const preview = new THREE.Group();
+scene.add(preview);
+let zUp = false; // the model's frame is z-up: turned to three.js's +Y up as the GLB export does
+
+function clearPreview() {
+  for (const o of preview.children) o.geometry.dispose();
+  preview.clear();
+}
+
+function showPreview(placed, triangles, hand) {
+  clearPreview();
+  // The model's frame to three.js's (x, y, z) → (x, z, −y) when z-up.
+  const toView = (v) => {
+    const out = new Float32Array(v.length);
+    for (let i = 0; i < v.length; i += 3) {
+      if (zUp) out.set([v[i], v[i + 2], -v[i + 1]], i);
+      else out.set([v[i], v[i + 1], v[i + 2]], i);
+    }
+    return out;
+  };
+  const body = (positions, index, color) => {
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+    geometry.setIndex(new THREE.BufferAttribute(index, 1));
+    geometry.computeVertexNormals();
+    const mesh = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color, roughness: 0.6, side: THREE.DoubleSide }));
+    mesh.castShadow = mesh.receiveShadow = true;
+    return mesh;
+  };
+  const object = body(toView(placed.vertices), triangles, 0x8cb4e6);
+  object.name = 'preview_object';
+  // The rest hand (fingers along −x, palm towards −y in its own frame) turned palm down.
+  const rest = toView(hand.vertices);
+  const handMesh = body(rest, new Uint32Array(hand.faces), 0xdba184);
+  handMesh.name = 'preview_hand';
+  if (zUp) handMesh.geometry.rotateX(Math.PI / 2); // its palm (the model's −y) down; a y-up model's is already
+  const objectBox = new THREE.Box3().setFromObject(object), handBox = new THREE.Box3().setFromObject(handMesh);
+  handMesh.position.set(objectBox.max.x + 0.03 - handBox.min.x, objectBox.min.y - handBox.min.y,
+    (objectBox.min.z + objectBox.max.z) / 2 - (handBox.min.z + handBox.max.z) / 2);
+  preview.add(object, handMesh);
+  const box = new THREE.Box3().setFromObject(preview);
+  frameView({ box, floor: objectBox.min.y });
+}
+
 async function show(glb, summary) {
   const gltf = await new GLTFLoader().parseAsync(glb.buffer.slice(glb.byteOffset, glb.byteOffset + glb.byteLength), '');
+  clearPreview();
   if (player.root) {
     scene.remove(player.root);
     player.root.traverse((o) => o.geometry && o.geometry.dispose());
@@ -170,9 +217,16 @@ renderer.setAnimationLoop(() => {
 // progress callback reads; without it, Cancel has to restart the worker.
 const cancelFlag = self.crossOriginIsolated ? new Int32Array(new SharedArrayBuffer(4)) : null;
 let worker = null;
-let mesh = null; // the uploaded mesh {vertices, triangles, name}, or null for the catalogue
+let mesh = null; // the uploaded mesh {vertices, triangles, format, name}, or null for the catalogue
 let lastGlb = null;
-let pending = null; // resolves the next 'mesh' or 'json' answer
+const pending = new Map(); // reply type ('mesh', 'place', 'json') → the resolve of the ask awaiting it
+
+// Resolves the ask awaiting replies of `type` (null: it failed).
+function answer(type, data) {
+  const resolve = pending.get(type);
+  pending.delete(type);
+  if (resolve) resolve(data);
+}
 let ready = false; // the model is loaded
 
 function busy(on) {
@@ -188,7 +242,7 @@ const replies = {
   ready({ info }) {
     ui.object.length = 1;
     for (const name of info.objects) ui.object.add(new Option(name, name));
-    ui.upAxis.textContent = info.upAxis === 'z' ? 'z up' : 'y up';
+    zUp = info.upAxis === 'z';
     ui.steps.max = String(info.diffusionSteps);
     ui.progress.value = 0;
     ready = true;
@@ -213,11 +267,12 @@ const replies = {
     status('Done: playing.');
     busy(false);
   },
-  mesh(data) { pending(data); },
-  json(data) { pending(data); },
+  mesh(data) { answer('mesh', data); },
+  place(data) { answer('place', data); },
+  json(data) { answer('json', data); },
   error({ message, code }) {
     status(explain(message, code), true);
-    if (pending) pending(null);
+    for (const type of [...pending.keys()]) answer(type, null);
     busy(false);
     ui.generate.disabled = !ready || code === 'out of memory'; // an aborted module needs a reload
   },
@@ -236,7 +291,8 @@ function startWorker() {
 
 function ask(message) {
   return new Promise((resolve) => {
-    pending = resolve;
+    answer(message.type, null); // an older ask of the same kind is superseded
+    pending.set(message.type, resolve);
     worker.postMessage(message);
   });
 }
@@ -248,28 +304,46 @@ ui.examples.onchange = () => {
   ui.examples.value = '';
 };
 
+// The mesh's placement options, as options.object takes them.
+function placementOptions() {
+  const options = {};
+  if (ui.meshUp.value) options.up = ui.meshUp.value;
+  if (ui.meshUnits.value) options.units = ui.meshUnits.value;
+  return options;
+}
+
+const cm = (m) => `${+(m * 100).toPrecision(3)}`;
+
+// Shows where the uploaded mesh lands with the chosen up axis and units.
+async function place() {
+  const current = mesh;
+  if (!current) return;
+  const reply = await ask({ type: 'place', mesh: { vertices: current.vertices, triangles: current.triangles, format: current.format, ...placementOptions() } });
+  if (!reply || mesh !== current) return; // failed (the status line says why), or another mesh came meanwhile
+  const { placement, size } = reply.placed;
+  const scaled = placement.scale === 1 ? '' : ` after ×${+placement.scale.toPrecision(4)}`;
+  ui.meshInfo.textContent = `${mesh.name}: ${mesh.vertices.length / 3} vertices, ${mesh.triangles.length / 3} triangles; ` +
+    `${[...size].map(cm).join(' × ')} cm${scaled}.` + (placement.notice ? ` ${placement.notice.replace(/^object mesh: /, 'Placed: ')}.` : '');
+  showPreview(reply.placed, mesh.triangles, reply.hand);
+  status('Your mesh will be used, placed as shown (a right hand beside it for scale).');
+}
+
 ui.meshFile.onchange = async () => {
   const file = ui.meshFile.files[0];
   mesh = null;
   ui.meshInfo.textContent = '';
+  clearPreview();
   if (!file) return;
   const format = file.name.split('.').pop().toLowerCase();
-  const answer = await ask({ type: 'mesh', bytes: new Uint8Array(await file.arrayBuffer()), format });
-  if (!answer) {
+  const reply = await ask({ type: 'mesh', bytes: new Uint8Array(await file.arrayBuffer()), format });
+  if (!reply) {
     ui.meshFile.value = '';
     return; // the error is on the status line
   }
-  const v = answer.mesh.vertices;
-  const size = [0, 1, 2].map((axis) => {
-    let lo = Infinity, hi = -Infinity;
-    for (let i = axis; i < v.length; i += 3) lo = Math.min(lo, v[i]), hi = Math.max(hi, v[i]);
-    return hi - lo;
-  });
-  mesh = { ...answer.mesh, name: file.name };
-  ui.meshInfo.textContent = `${file.name}: ${v.length / 3} vertices, ${answer.mesh.triangles.length / 3} triangles, ` +
-    `${size.map((s) => (s * 100).toFixed(1)).join(' × ')} cm` + (Math.max(...size) > 1 ? ' — larger than 1 m: is it in metres?' : '');
-  status('Your mesh will be used.');
+  mesh = { ...reply.mesh, name: file.name };
+  await place();
 };
+ui.meshUp.onchange = ui.meshUnits.onchange = () => place();
 
 ui.generate.onclick = () => {
   const seed = Number(ui.seed.value), steps = Number(ui.steps.value);
@@ -277,7 +351,7 @@ ui.generate.onclick = () => {
   if (!Number.isInteger(steps)) return status('The number of steps must be a whole number.', true);
   const options = { text: ui.prompt.value, seed, steps, sampler: ui.sampler.value };
   if (ui.hand.value) options.hand = ui.hand.value;
-  if (mesh) options.object = { vertices: mesh.vertices, triangles: mesh.triangles };
+  if (mesh) options.object = { vertices: mesh.vertices, triangles: mesh.triangles, format: mesh.format, ...placementOptions() };
   else if (ui.object.value) options.object = ui.object.value;
   busy(true);
   ui.progress.value = 0;
@@ -300,13 +374,20 @@ function download(data, name, type) {
 }
 ui.downloadGlb.onclick = () => download(lastGlb, 'text2hoi.glb', 'model/gltf-binary');
 ui.downloadJson.onclick = async () => {
-  const answer = await ask({ type: 'json' });
-  if (answer) download(answer.text, 'text2hoi.json', 'application/json');
+  const reply = await ask({ type: 'json' });
+  if (reply) download(reply.text, 'text2hoi.json', 'application/json');
 };
 
 // For the browser test (web/test/browser.test.mjs): where a hand vertex and the object are at a frame.
 window.text2hoiPage = {
   get frames() { return player.frames; },
+  // The preview's meshes and their bounds (three.js axes, metres).
+  preview() {
+    return preview.children.map((o) => {
+      const box = new THREE.Box3().setFromObject(o);
+      return { name: o.name, min: box.min.toArray(), max: box.max.toArray() };
+    });
+  },
   sample(frame) {
     showFrame(frame);
     player.root.updateMatrixWorld(true);

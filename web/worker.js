@@ -4,8 +4,9 @@
 // to 8); elsewhere (any plain static server) the single-threaded one; info.threads and
 // info.singleThreadReason say which.
 //   in:  {type: 'load', url, cancelFlag?}  {type: 'mesh', bytes, format}
-//        {type: 'generate', options}  {type: 'json'}
+//        {type: 'place', mesh}  {type: 'generate', options}  {type: 'json'}
 //   out: {type: 'download', loaded, total}  {type: 'ready', info}  {type: 'mesh', mesh}
+//        {type: 'place', placed, hand: {vertices, faces}}
 //        {type: 'progress', done, total}  {type: 'result', glb, summary}  {type: 'json', text}
 //        {type: 'error', message, code}
 import { loadModel, parseMesh } from '/text2hoi/index.js';
@@ -50,6 +51,11 @@ const handlers = {
 
   async mesh({ bytes, format }) {
     postMessage({ type: 'mesh', mesh: await parseMesh(bytes, format) });
+  },
+
+  // Where the mesh lands, and a right hand in its rest pose to show beside it for scale.
+  place({ mesh }) {
+    postMessage({ type: 'place', placed: model.placeMesh(mesh), hand: { vertices: model.restHand('right'), faces: model.handFaces('right') } });
   },
 
   generate({ options }) {

@@ -1,12 +1,12 @@
 """Draw a generation (the CLI's --json) as a PNG strip of frames, with the tools' rasteriser.
 
     /usr/bin/python3 weights_tools/render_generation.py --weights MODEL.t2h.gguf --json out.json --out out.png
-        [--object mesh.obj] [--frames 6] [--size 320]
+        [--object mesh.obj] [--frames 6] [--size 320] [--still] [--coarse]
 
 The hands are posed with the weight file's hand layer from the refined hand vectors
 ("params"; --coarse for the sampler's), the object is the catalogue's mesh of the JSON's
-object_name (or --object, an OBJ whose "g top" group is an articulated top part) posed
-with the file's convention. Each frame carries its number; the prompt goes above.
+object_name (or --object, an OBJ whose "g top" group is an articulated top part, placed
+by the JSON's object.placement) posed with the file's convention. Each frame carries its number; the prompt goes above.
 """
 
 import argparse
@@ -38,18 +38,28 @@ def main(argv=None):
     p.add_argument("--object", help="the object's mesh (.obj), when not the catalogue's")
     p.add_argument("--frames", type=int, default=6)
     p.add_argument("--size", type=int, default=320)
-    p.add_argument("--coarse", action="store_true", help="the sampler's hands (before the refiner)")
+    p.add_argument("--coarse", action="store_true", help="the sampler's hands and object (before the refiner and holding)")
+    p.add_argument("--still", action="store_true", help="a still camera (default: it follows the object)")
     args = p.parse_args(argv)
     with open(args.json) as f:
         gen = json.load(f)
     file = t2h_gguf.read(args.weights)
-    mesh = read_obj(args.object) if args.object else catalogue_mesh(file, gen["object_name"])
+    if args.object:  # the user's mesh as the generation placed it (include/text2hoi/placement.hpp)
+        vertices, triangles, top = read_obj(args.object)
+        placement = gen["object"].get("placement")
+        if placement:
+            rotation = np.array(placement["rotation"], dtype=np.float64).reshape(3, 3)
+            vertices = placement["scale"] * vertices @ rotation.T + placement["translation"]
+        mesh = vertices, triangles, top
+    else:
+        mesh = catalogue_mesh(file, gen["object_name"])
     hands = handlib.load_hands(args.weights)
     key = "coarse" if args.coarse else "params"
     x_hands = {side: gen[side][key] for side in ("left", "right") if side in gen}
     rotation = file.value("text2hoi.dataset.object_rotation")
-    images = render.interaction_frames(mesh, gen["object"]["params"], x_hands, hands, args.frames,
-                                       (args.size, args.size), rotation=rotation)
+    x_obj = gen["object"]["coarse" if args.coarse and "coarse" in gen["object"] else "params"]
+    images = render.interaction_frames(mesh, x_obj, x_hands, hands, args.frames, (args.size, args.size),
+                                       follow=not args.still, rotation=rotation)
     strip = render.tile(images, len(images))
     head = np.full((28, strip.shape[1], 3), 255, np.uint8)
     render.label(head, gen["prompt"][:strip.shape[1] // 8], scale=2, at=(6, 8))

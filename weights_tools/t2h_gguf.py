@@ -44,6 +44,7 @@ Reading::
 Command line::
 
     /usr/bin/python3 weights_tools/t2h_gguf.py inspect FILE
+    /usr/bin/python3 weights_tools/t2h_gguf.py amend FILE OUT --string KEY=VALUE --f32 KEY=VALUE
 """
 
 import argparse
@@ -668,6 +669,47 @@ def read(path_or_bytes, strict=True):
     return gguf
 
 
+def amend(src, dst, metadata):
+    """Write ``dst``: the file ``src`` with metadata added or replaced (``metadata``: key ->
+    (type, value), types as Writer.add), every other key and every tensor's bytes kept as
+    they are, the checksum recomputed. The keys the Writer owns cannot be amended. Atomic
+    as Writer.write; ``src`` may be ``dst``."""
+    f = read(src)
+    for key, (type_, value) in metadata.items():
+        if key in _OWNED_KEYS:
+            raise ValueError(f"metadata key {key!r} is written by the Writer itself")
+        f.metadata[key] = (type_, value)
+    kvs = [(key, _encode_value(key, value, type_)) for key, (type_, value) in f.metadata.items()]
+    out = bytearray(struct.pack("<IIQQ", GGUF_MAGIC, GGUF_VERSION, len(f.tensors), len(kvs)))
+    checksum_at = None
+    for key, encoded in kvs:
+        out += _gguf_string(key)
+        if key == CHECKSUM_KEY:
+            checksum_at = len(out) + 4
+        out += encoded
+    for t in f.tensors.values():
+        dims = t.shape[::-1]
+        out += _gguf_string(t.name)
+        out += struct.pack(f"<I{len(dims)}QIQ", len(dims), *dims, TENSOR_TYPES[t.dtype][0], t.offset - f.data_start)
+    out += bytes(_align(len(out), f.alignment) - len(out))
+    out += f._buf[f.data_start:]
+    crc = zlib.crc32(bytes(out[:checksum_at]) + b"\0\0\0\0" + bytes(out[checksum_at + 4:]))
+    out[checksum_at:checksum_at + 4] = struct.pack("<I", crc)
+    dst = os.fspath(dst)
+    tmp = os.path.join(os.path.dirname(os.path.abspath(dst)), f".{os.path.basename(dst)}.{uuid.uuid4().hex[:12]}.tmp")
+    try:
+        with open(tmp, "xb") as g:
+            g.write(out)
+            g.flush()
+            os.fsync(g.fileno())
+        os.replace(tmp, dst)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return read(dst)
+
+
 # --------------------------------------------------------------------------------- CLI
 
 def _type_label(type_):
@@ -717,7 +759,22 @@ def main(argv=None):
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("inspect", help="print metadata and the tensor table, then validate")
     p.add_argument("file")
+    p = sub.add_parser("amend", help="add or replace metadata, keeping every tensor's bytes")
+    p.add_argument("file")
+    p.add_argument("out")
+    p.add_argument("--string", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--f32", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
+    if args.command == "amend":
+        entries = {}
+        for type_, items, cast in (("string", args.string, str), ("f32", args.f32, float)):
+            for item in items:
+                key, sep, value = item.partition("=")
+                if not sep:
+                    parser.error(f"--{type_} expects KEY=VALUE, got {item!r}")
+                entries[key] = (type_, cast(value))
+        amend(args.file, args.out, entries)
+        return 0
     return _inspect(args.file)
 
 

@@ -134,8 +134,9 @@ typedef struct t2h_generate_options {
   const char* text;                  // the prompt, UTF-8
   const char* object_name;           // a catalogue name; NULL or "" = chosen from the text
                                      // (with a mesh below: just its name, may stay NULL)
-  const float* object_vertices;      // the object's mesh [vertex_count, 3], metres, model frame;
-  size_t object_vertex_count;        //   NULL = the catalogue's mesh of object_name
+  const float* object_vertices;      // the object's mesh [vertex_count, 3], placed into the
+  size_t object_vertex_count;        //   model's frame by the object_up … keep_placement fields
+                                     //   below; NULL = the catalogue's mesh of object_name
   const uint32_t* object_triangles;  // [triangle_count, 3] indices into the vertices (with vertices)
   size_t object_triangle_count;
   const uint8_t* object_vertex_top;  // articulated models: [vertex_count], nonzero on the top part
@@ -155,6 +156,11 @@ typedef struct t2h_generate_options {
                                      //   result is the same for any count
   t2h_progress_fn progress;          // may be NULL
   void* progress_user;               // passed to progress
+  // How the mesh is placed (include/text2hoi/placement.hpp; all zero = the defaults):
+  const char* object_up;             // its up axis "x", "y", "z", "-x", "-y", "-z"; NULL = the model's
+  const char* object_units;          // "m", "cm", "mm" or "in"; NULL = automatic
+  double object_fit;                 // > 0: its longest side scaled to this many metres
+  int keep_placement;                // nonzero: its numbers exactly as given
 } t2h_generate_options;
 
 // Runs the whole generation. The caller's arrays are copied: they may go once it returns.
@@ -176,6 +182,20 @@ typedef struct t2h_generation_info {
 
 t2h_status_code t2h_generation_get_info(const t2h_generation* generation, t2h_generation_info* info, t2h_error* error);
 
+// What was applied to the caller's mesh: placed = scale · rotation · v + translation
+// (rotation row-major); the identity and "" for a catalogue object.
+typedef struct t2h_placement {
+  double scale;
+  double rotation[9];
+  double translation[3];
+  const char* notice;  // what was done, one sentence; "" when nothing
+} t2h_placement;
+t2h_status_code t2h_generation_placement(const t2h_generation* generation, t2h_placement* placement, t2h_error* error);
+// The generation's notices (what it did that was not asked for), index 0 … count − 1;
+// NULL past the end.
+size_t t2h_generation_notice_count(const t2h_generation* generation);
+const char* t2h_generation_notice(const t2h_generation* generation, size_t index);
+
 // The arrays of a generation (float32, row-major, frames first). V = hand vertices,
 // J = hand joints (MANO 16 + 5 fingertips = 21), N = object points (1024).
 typedef enum t2h_array {
@@ -193,7 +213,8 @@ typedef enum t2h_array {
   T2H_ARRAY_CONTACT = 11,         // [N] 1 = contact, 0 = none
   T2H_ARRAY_TEXT_FEATURE = 12,    // [embed_dim] CLIP's text feature c_text
   T2H_ARRAY_RIGHT_REFINED = 13,   // [frames, 3 + 6·16] the refiner's, before settling
-  T2H_ARRAY_LEFT_REFINED = 14
+  T2H_ARRAY_LEFT_REFINED = 14,
+  T2H_ARRAY_OBJECT_COARSE = 15    // [frames, 9 | 10] the sampler's object vectors, before holding (hold.hpp)
 } t2h_array;
 
 typedef struct t2h_shape {
@@ -374,6 +395,18 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
   o.guidance = c.guidance == 0.f ? 1.f : c.guidance;
   o.text = c.text;
   o.object.name = c.object_name ? c.object_name : "";
+  if (c.object_up) {
+    Result<Axis> up = parse_axis(c.object_up);
+    if (!up) return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->object_up: " + up.status().message());
+    o.object.placement.up = *up;
+  }
+  if (c.object_units) {
+    Result<LengthUnit> units = parse_length_unit(c.object_units);
+    if (!units) return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->object_units: " + units.status().message());
+    o.object.placement.units = *units;
+  }
+  o.object.placement.fit = c.object_fit;
+  o.object.placement.keep = c.keep_placement != 0;
   if (c.object_vertices) {
     g.mesh.vertices.assign(c.object_vertices, c.object_vertices + 3 * c.object_vertex_count);
     g.mesh.triangles.assign(c.object_triangles, c.object_triangles + 3 * c.object_triangle_count);
@@ -395,16 +428,20 @@ constexpr const char* c_array_names[] = {
     "T2H_ARRAY_RIGHT_PARAMS", "T2H_ARRAY_RIGHT_COARSE", "T2H_ARRAY_RIGHT_VERTICES", "T2H_ARRAY_RIGHT_JOINTS",
     "T2H_ARRAY_LEFT_PARAMS",  "T2H_ARRAY_LEFT_COARSE",  "T2H_ARRAY_LEFT_VERTICES",  "T2H_ARRAY_LEFT_JOINTS",
     "T2H_ARRAY_OBJECT_PARAMS", "T2H_ARRAY_OBJECT_POINTS", "T2H_ARRAY_CONTACT_PROBABILITY", "T2H_ARRAY_CONTACT",
-    "T2H_ARRAY_TEXT_FEATURE", "T2H_ARRAY_RIGHT_REFINED", "T2H_ARRAY_LEFT_REFINED"};
+    "T2H_ARRAY_TEXT_FEATURE", "T2H_ARRAY_RIGHT_REFINED", "T2H_ARRAY_LEFT_REFINED", "T2H_ARRAY_OBJECT_COARSE"};
 
 // The tensor behind `which`, or why there is none.
 inline CStatus c_array(const char* function, const t2h_generation* generation, const t2h_array& field, const Tensor*& out) {
   if (!generation) return c_null(function, "generation");
   const long long index = c_enum_value(field);
-  if (index < 0 || index > T2H_ARRAY_LEFT_REFINED)
+  if (index < 0 || index > T2H_ARRAY_OBJECT_COARSE)
     return CStatus(T2H_INVALID_ARGUMENT, std::string(function) + ": there is no array " + std::to_string(index));
   const t2h_array which = static_cast<t2h_array>(index);
   const Generation& g = generation->result;
+  if (which == T2H_ARRAY_OBJECT_COARSE) {
+    out = &g.object_coarse;
+    return {};
+  }
   const bool refined = which >= T2H_ARRAY_RIGHT_REFINED;
   if (which <= T2H_ARRAY_LEFT_JOINTS || refined) {
     const bool right = refined ? which == T2H_ARRAY_RIGHT_REFINED : which <= T2H_ARRAY_RIGHT_JOINTS;
@@ -518,6 +555,26 @@ t2h_status_code t2h_generation_get_info(const t2h_generation* generation, t2h_ge
                                 t2h_timings{t.text, t.object, t.diffusion, t.refiner, t.hands, t.total}};
     return {};
   });
+}
+
+t2h_status_code t2h_generation_placement(const t2h_generation* generation, t2h_placement* placement, t2h_error* error) {
+  return t2h::detail::c_call(error, [&]() -> t2h::detail::CStatus {
+    if (!generation) return t2h::detail::c_null("t2h_generation_placement", "generation");
+    if (!placement) return t2h::detail::c_null("t2h_generation_placement", "placement");
+    const t2h::Placement& p = generation->result.placement;
+    placement->scale = p.scale;
+    std::copy(p.rotation.begin(), p.rotation.end(), placement->rotation);
+    std::copy(p.translation.begin(), p.translation.end(), placement->translation);
+    placement->notice = p.notice.c_str();
+    return {};
+  });
+}
+
+size_t t2h_generation_notice_count(const t2h_generation* generation) { return generation ? generation->result.notices.size() : 0; }
+
+const char* t2h_generation_notice(const t2h_generation* generation, size_t index) {
+  if (!generation || index >= generation->result.notices.size()) return nullptr;
+  return generation->result.notices[index].c_str();
 }
 
 t2h_status_code t2h_generation_array(const t2h_generation* generation, t2h_array which, t2h_shape* shape, const float** data,

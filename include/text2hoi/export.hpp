@@ -11,8 +11,11 @@
 // red = contact). Positions are metres in the model's frame; when the model's frame is
 // z-up (metadata text2hoi.dataset.up_axis = "z") they are turned to glTF's +Y up.
 // JSON: {"prompt", "seed", "model", "hand_type", "object_name", "frames", "fps", "timings_ms",
-// "object": {"params": [frames][9|10]}, "left"/"right": {"params" (final: settled),
-// "refined" (the refiner's), "coarse" (the sampler's), "joints" (of params)},
+// "verb", "object": {"params": [frames][9|10] (final: held), "coarse" (the sampler's), "placement": {"scale", "rotation" [9, row-major],
+// "translation" [3], "notice"}: the caller's mesh as placed = scale · R · v + t (identity
+// for a catalogue object)}, "notices": [sentences], "left"/"right": {"params" (final: settled),
+// "refined" (the refiner's), "coarse" (the sampler's), "holds" [frames] (1 where it grips the
+// object; [] with settling off), "holds_lid", "joints" (of params)},
 // "contact": {"points": [N][3], "probability": [N], "contact": [N]}} — arrays row-major,
 // frames first, as in pipeline.hpp.
 #pragma once
@@ -156,10 +159,10 @@ inline Result<std::vector<uint8_t>> generation_glb(const Pipeline& pipeline, con
 inline Result<std::vector<uint8_t>> generation_glb(const Model& model, const Generation& g, const ObjectInput& object) {
   Result<Pipeline::ObjectGeometry> geometry = model.pipeline().object_geometry(object, g.object_name);
   if (!geometry) return geometry.status();
-  const WeightFile& file = model.file();
-  Result<std::string> up = file.find_meta("text2hoi.dataset.up_axis") ? file.get_string("text2hoi.dataset.up_axis") : Result<std::string>(std::string("y"));
-  if (!up) return up.status();
-  return generation_glb(model.pipeline(), g, *geometry->mesh, geometry->vertex_top, *up == "z");
+  const bool z_up = model.pipeline().scene_frame().up == Axis::pos_z;
+  if (object.mesh && !g.placement.identity())
+    return generation_glb(model.pipeline(), g, g.placement.applied(*geometry->mesh), geometry->vertex_top, z_up);
+  return generation_glb(model.pipeline(), g, *geometry->mesh, geometry->vertex_top, z_up);
 }
 
 inline std::string generation_json(const Pipeline& pipeline, const Generation& g, const GenerationInfo& info) {
@@ -177,9 +180,19 @@ inline std::string generation_json(const Pipeline& pipeline, const Generation& g
   j.key("timings_ms").begin_object().key("text").value(g.timings.text).key("object").value(g.timings.object);
   j.key("diffusion").value(g.timings.diffusion).key("refiner").value(g.timings.refiner).key("settle").value(g.timings.settle).key("hands").value(g.timings.hands);
   j.key("total").value(g.timings.total).end_object();
+  j.key("verb").value(verb_name(g.verb));
   j.key("object").begin_object().key("params");
   rows(g.object_params, g.object_params.cols());
+  j.key("coarse");
+  rows(g.object_coarse, g.object_coarse.cols());
+  const Placement& p = g.placement;
+  j.key("placement").begin_object().key("scale").value(p.scale);
+  j.key("rotation").array(p.rotation.data(), p.rotation.size()).key("translation").array(p.translation.data(), p.translation.size());
+  j.key("notice").value(p.notice).end_object();
   j.end_object();
+  j.key("notices").begin_array();
+  for (const std::string& n : g.notices) j.value(n);
+  j.end_array();
   for (const auto& [side, hand] : {std::pair{"left", &g.left}, std::pair{"right", &g.right}}) {
     if (!hand->present) continue;
     j.key(side).begin_object().key("params");
@@ -188,6 +201,7 @@ inline std::string generation_json(const Pipeline& pipeline, const Generation& g
     rows(hand->refined, hand->refined.cols());
     j.key("coarse");
     rows(hand->coarse, hand->coarse.cols());
+    j.key("holds").array(hand->holds).key("holds_lid").value(hand->holds_lid);
     j.key("joints");
     j.begin_array();
     const int64_t joints = hand->joints.shape()[1];

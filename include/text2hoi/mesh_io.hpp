@@ -13,8 +13,8 @@
 //
 // Polygons are triangulated as fans; OBJ's negative (relative) indices, v/vt/vn forms
 // and PLY's extra properties are understood; normals and texture coordinates are
-// ignored (the stages use positions only). Units are the file's own: the pipeline
-// expects metres. Every index is checked; NaN/Inf coordinates, indices out of range,
+// ignored (the stages use positions only). Numbers are the file's own (the mesh records
+// its format, whose up axis placement.hpp reads, and the pipeline places it). Every index is checked; NaN/Inf coordinates, indices out of range,
 // empty meshes, files over `max_mesh_bytes` (512 MiB) and meshes over `max_mesh_vertices`
 // (16 Mi) are errors naming the line or element. Degenerate triangles are kept (sampling
 // skips triangles of zero area); non-manifold, open or self-intersecting meshes are accepted
@@ -36,12 +36,16 @@
 
 namespace t2h {
 
+// The file format a mesh was read from: it decides the default up axis of placement.hpp.
+enum class MeshFormat { memory, obj, ply, glb };
+
 struct TriangleMesh {
   std::vector<float> vertices;    // [V, 3]
   std::vector<uint32_t> triangles;  // [F, 3]
   // [V] or empty: 1 on an articulated object's top part (its lid). OBJ: the vertices listed
   // in a group or object named "top" ("g top" / "o top"); other formats leave it empty.
   std::vector<uint8_t> vertex_top;
+  MeshFormat format = MeshFormat::memory;  // set by the parsers
 
   size_t vertex_count() const { return vertices.size() / 3; }
   size_t triangle_count() const { return triangles.size() / 3; }
@@ -130,6 +134,7 @@ inline Status validate_mesh(const TriangleMesh& mesh) {
 inline Result<TriangleMesh> parse_obj(const char* data, size_t size) {
   if (size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "OBJ is larger than the 512 MiB limit");
   TriangleMesh mesh;
+  mesh.format = MeshFormat::obj;
   std::vector<uint32_t> polygon;
   bool in_top = false, has_top = false;
   const char* p = data;
@@ -295,6 +300,7 @@ inline Result<TriangleMesh> parse_ply(const uint8_t* data, size_t size) {
 
   // Body.
   TriangleMesh mesh;
+  mesh.format = MeshFormat::ply;
   detail::PlyReader in(data + pos, data + size, format);
   std::vector<uint32_t> polygon;
   for (const detail::PlyElement& e : elements) {
@@ -596,6 +602,7 @@ inline Result<TriangleMesh> parse_glb(const uint8_t* data, size_t size) {
   if (!root) return root.status().with_context("GLB");
   if (!root->is_object()) return error("the JSON chunk is not an object");
   TriangleMesh mesh;
+  mesh.format = MeshFormat::glb;
   if (Status s = detail::GlbReader(*root, bin, bin_size).read(mesh); !s) return s;
   if (Status s = validate_mesh(mesh); !s) return s.with_context("GLB");
   return mesh;

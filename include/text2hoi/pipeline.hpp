@@ -15,11 +15,16 @@
 //   c_text → lookup.hpp hand type (unless given) and object name (unless given)
 //   c_text → cvae.hpp length L (unless given; at least 1 frame, where the release would
 //            fail with NaN on 0)
+//   a caller's mesh → placement.hpp (not the release's: upright, graspable size, on the
+//            support; ObjectInput::placement, Generation::placement)
 //   mesh → geometry.hpp 1024 FPS points, normalised → pointnet.hpp → cvae.hpp contact map
 //   both → denoiser.hpp × sampler.hpp (1000 DDPM steps, x0 prediction) → coarse motion
 //   coarse hands → hand.hpp joints; object pose → posed points → refiner.hpp → refined hands
-//   refined hands, object mesh → settle.hpp (not the release's: hands onto the moving
-//            object, out of it, fingers curled onto it; GenerateOptions::settle)
+//   refined hands, object path → hold.hpp + verb.hpp (not the release's: the object moves
+//            only in a gripping hand, rests on the support otherwise, the verb's motion
+//            shows; GenerateOptions::settle)
+//   held hands, object mesh → settle.hpp (not the release's: hands onto the held object,
+//            out of it, fingers curled onto it; GenerateOptions::settle)
 //   settled hands → hand.hpp vertices and joints
 // Random draws come from one rng.hpp generator seeded with options.seed (the sampler's
 // header documents which numbers each draw uses), so the same seed gives the same
@@ -54,15 +59,18 @@
 #include "denoiser.hpp"
 #include "geometry.hpp"
 #include "hand.hpp"
+#include "hold.hpp"
 #include "lookup.hpp"
-#include "parallel.hpp"
 #include "mesh_io.hpp"
+#include "parallel.hpp"
+#include "placement.hpp"
 #include "pointnet.hpp"
 #include "refiner.hpp"
 #include "rng.hpp"
 #include "sampler.hpp"
 #include "settle.hpp"
 #include "tokenizer.hpp"
+#include "verb.hpp"
 #include "weights.hpp"
 
 namespace t2h {
@@ -70,11 +78,15 @@ namespace t2h {
 struct ObjectInput {
   // A catalogue name; empty = chosen by text similarity among the catalogue's names.
   std::string name;
-  // The object's mesh (metres, the model's frame); null = the catalogue's mesh of `name`.
+  // The object's mesh (any units and up axis: `placement` brings it into the model's
+  // frame); null = the catalogue's mesh of `name`.
   const TriangleMesh* mesh = nullptr;
   // Articulated models: one value per mesh vertex, nonzero on the top part (may be null:
   // then the mesh's own labels, TriangleMesh::vertex_top, if it has them).
   const uint8_t* vertex_top = nullptr;
+  // How `mesh` is brought into the model's frame (placement.hpp: up axis, units, on the
+  // support); catalogue meshes are never moved.
+  PlacementOptions placement;
 };
 
 struct GenerateOptions {
@@ -84,8 +96,9 @@ struct GenerateOptions {
   std::optional<HandType> hand;  // overrides the text lookup
   int64_t frames = 0;            // 0 = the length CVAE's; else 1 … max_frames
   bool refine = true;            // run the refiner on the sampler's hands
-  // Settle the hands onto the object (settle.hpp): not in the release, whose output this
-  // gives when false.
+  // Hold and settle (hold.hpp, verb.hpp, settle.hpp): the object moves only in a gripping
+  // hand, the verb's motion shows, the fingers close on the surface. Not in the release,
+  // whose output this gives when false.
   bool settle = true;
   // Diffusion steps: 0 = all of the schedule's (1000, the release); fewer (2 … T) run the
   // respaced process, DDPM or DDIM (sampler.hpp).
@@ -112,6 +125,8 @@ struct HandMotion {
   Tensor params;    // [frames, hand_features] settled (the refined ones when settle is off)
   Tensor vertices;  // [frames, V, 3] from params
   Tensor joints;    // [frames, J + tips, 3] (MANO: 16 + 5 = 21)
+  std::vector<uint8_t> holds;  // [frames] 1 where the hand grips the object (hold.hpp); empty when settle is off
+  bool holds_lid = false;      // its grip is on the lid (articulated objects)
 };
 
 struct Generation {
@@ -119,12 +134,16 @@ struct Generation {
   std::string object_name;        // the catalogue name used ("" for a mesh without a name)
   int64_t frames = 0;             // L
   HandMotion left, right;
-  Tensor object_params;           // [frames, 9 | 10]
+  Verb verb = Verb::none;         // the verb the text names (verb.hpp)
+  Tensor object_params;           // [frames, 9 | 10] held (the sampler's when settle is off)
+  Tensor object_coarse;           // [frames, 9 | 10] the sampler's object vectors
   Tensor object_points;           // [N, 3] the sampled points, object frame (metres)
   std::vector<int64_t> object_point_vertex;  // mesh vertex of each point, −1 = surface sample
   Tensor contact_probability;     // [N]
   Tensor contact;                 // [N] 1 = contact, 0 = none (probability > threshold)
   Tensor text_feature;            // [embed_dim] c_text
+  Placement placement;            // what was applied to ObjectInput::mesh (identity for the catalogue's)
+  std::vector<std::string> notices;  // what the generation did that the caller did not ask for, one sentence each
   struct Timings {                // milliseconds
     double text = 0, object = 0, diffusion = 0, hands = 0, refiner = 0, settle = 0, total = 0;
   } timings;
@@ -155,6 +174,7 @@ class Pipeline {
   int64_t max_frames() const { return denoiser_.sizes().max_frames; }
   double fps() const { return fps_; }
   const ObjectConvention& object_convention() const { return convention_; }
+  const SceneFrame& scene_frame() const { return frame_; }
   const HandLayer& hand_layer(bool right) const { return right ? right_hand_ : left_hand_; }
 
   // The stages, for callers who want one only.
@@ -169,6 +189,8 @@ class Pipeline {
 
  private:
   Result<std::vector<float>> encode_text(const std::string& text) const;
+  Status hold_and_settle(Generation& g, const TriangleMesh& mesh, const uint8_t* vertex_top, const std::vector<uint8_t>& point_top,
+                         const Rng& rng) const;
   static Result<CatalogueObject> read_catalogue_object(const WeightFile& file, const std::string& name);
 
   Tokenizer tokenizer_;
@@ -185,6 +207,7 @@ class Pipeline {
   Refiner refiner_;
   HandLayer left_hand_, right_hand_;
   ObjectConvention convention_;
+  SceneFrame frame_;
   double fps_ = 30;
 };
 
@@ -245,6 +268,7 @@ inline Result<Pipeline> Pipeline::load(const WeightFile& file) {
   detail::take(HandLayer::load(file, "hand.left"), p.left_hand_, error);
   detail::take(HandLayer::load(file, "hand.right"), p.right_hand_, error);
   detail::take(ObjectConvention::load(file), p.convention_, error);
+  detail::take(SceneFrame::load(file), p.frame_, error);
   detail::take(HandTypeLookup::build(p.clip_, p.tokenizer_), p.hand_lookup_, error);
   if (!error) return error;
 
@@ -391,6 +415,17 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   const TriangleMesh* mesh = object->mesh;
   const uint8_t* vertex_top = object->vertex_top;
   if (Status s = validate_mesh(*mesh); !s) return s.with_context("object mesh");
+  TriangleMesh placed;  // the caller's mesh in the model's frame, when placement moves it
+  if (options.object.mesh) {
+    Result<Placement> placement = plan_placement(*mesh, frame_, options.object.placement);
+    if (!placement) return placement.status();
+    g.placement = std::move(*placement);
+    if (!g.placement.notice.empty()) g.notices.push_back(g.placement.notice);
+    if (!g.placement.identity()) {
+      placed = g.placement.applied(*mesh);
+      mesh = &placed;
+    }
+  }
   const int64_t n = pointnet_.num_points();
   Result<ObjectPoints> sampled = sample_object_points(*mesh, n, rng, vertex_top);
   if (!sampled) return sampled.status().with_context("object mesh");
@@ -433,7 +468,8 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   auto rows = [&](int64_t offset, int64_t width) {
     return Tensor(Shape{L, width}, motion.data() + offset);
   };
-  g.object_params = rows(sizes.object_offset(), O);
+  g.object_coarse = rows(sizes.object_offset(), O);
+  g.object_params = g.object_coarse;
   HandMotion* hands[2] = {&g.left, &g.right};
   const HandLayer* layers[2] = {&left_hand_, &right_hand_};
   const bool present[2] = {left, right};
@@ -471,17 +507,13 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   }
   g.timings.refiner = detail::elapsed_ms(t0);
 
-  // Settling (its time 0 when off).
+  // Holding and settling (their time 0 when off).
+  g.verb = verb_of(options.text);
   for (int h = 0; h < 2; ++h)
     if (present[h]) hands[h]->params = hands[h]->refined;
   if (options.settle) {
     t0 = clock::now();
-    Result<ObjectSurface> surface = ObjectSurface::build(*mesh, vertex_top);
-    if (!surface) return surface.status();
-    const SettleInput in{&convention_, g.object_params.data(), L, g.object_points.data(), n, point_top.empty() ? nullptr : point_top.data(), fps_};
-    if (Status s = settle_hands(*surface, in, {&left_hand_, &right_hand_}, {left ? g.left.params.data() : nullptr, right ? g.right.params.data() : nullptr});
-        !s)
-      return s;
+    if (Status s = hold_and_settle(g, *mesh, vertex_top, point_top, rng); !s) return s;
     g.timings.settle = detail::elapsed_ms(t0);
   }
 
@@ -498,6 +530,55 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   g.timings.hands = detail::elapsed_ms(t0);
   g.timings.total = detail::elapsed_ms(start);
   return g;
+}
+
+// hold.hpp's plan, verb.hpp's motion, the hands attached, then settle.hpp on the held frames.
+inline Status Pipeline::hold_and_settle(Generation& g, const TriangleMesh& mesh, const uint8_t* vertex_top,
+                                        const std::vector<uint8_t>& point_top, const Rng& rng) const {
+  const int64_t L = g.frames, n = g.object_points.rows();
+  Result<ObjectSurface> surface = ObjectSurface::build(mesh, vertex_top);
+  if (!surface) return surface.status();
+  const uint8_t* top = point_top.empty() ? nullptr : point_top.data();
+  const HoldScene scene{&convention_, &frame_, &*surface, g.object_points.data(), n, top, &mesh, fps_, L, {&left_hand_, &right_hand_}};
+  const std::array<float*, 2> hands{g.left.present ? g.left.params.data() : nullptr, g.right.present ? g.right.params.data() : nullptr};
+  const ObjectPath sampled = object_path(convention_, g.object_coarse.data(), L);
+  Result<HoldPlan> plan = plan_holds(scene, sampled, {hands[0], hands[1]});
+  if (!plan) return plan.status();
+
+  // What the verb's motion needs: the object's top and centre (object frame, its up the
+  // world's up on the first frame), the mouth, the wrists where they start.
+  VerbScene vs;
+  const LowestPoint lowest(mesh, plan->up);
+  vs.verb = g.verb, vs.hand_type = g.hand_type, vs.lowest = &lowest, vs.up = plan->up, vs.support = plan->support, vs.rng = &rng, vs.fps = fps_;
+  const Vec3d object_up = detail::mat_apply(detail::mat_transpose(sampled.pose[0].r), plan->up);
+  Vec3d lo{HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi{-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+  double highest = -HUGE_VAL;
+  for (size_t v = 0; v < mesh.vertex_count(); ++v)
+    for (int d = 0; d < 3; ++d) lo[d] = std::min<double>(lo[d], mesh.vertices[3 * v + d]), hi[d] = std::max<double>(hi[d], mesh.vertices[3 * v + d]);
+  for (int d = 0; d < 3; ++d) vs.centre[d] = (lo[d] + hi[d]) / 2;
+  for (size_t v = 0; v < mesh.vertex_count(); ++v) {
+    const Vec3d p{mesh.vertices[3 * v], mesh.vertices[3 * v + 1], mesh.vertices[3 * v + 2]};
+    highest = std::max(highest, detail::dot(detail::sub(p, vs.centre), object_up));
+  }
+  for (int d = 0; d < 3; ++d) vs.top[d] = vs.centre[d] + highest * object_up[d];
+  if (frame_.mouth) vs.mouth = Vec3d{(*frame_.mouth)[0], (*frame_.mouth)[1], (*frame_.mouth)[2]};
+  for (int h = 0; h < 2; ++h)
+    if (hands[h]) {
+      const Vec3d j0 = detail::rest_root(h == 0 ? left_hand_ : right_hand_);
+      vs.wrists[static_cast<size_t>(h)] = Vec3d{j0[0] + hands[h][0], j0[1] + hands[h][1], j0[2] + hands[h][2]};
+    }
+  adjust_plan(vs, *plan, L);
+
+  const ObjectPath path = held_path(scene, *plan, sampled, verb_shape(vs));
+  if (Status s = attach_hands(scene, *plan, sampled, path, hands); !s) return s;
+  write_object_path(convention_, path, g.object_params.data());
+  HandMotion* motions[2] = {&g.left, &g.right};
+  for (int h = 0; h < 2; ++h)
+    if (hands[h]) motions[h]->holds = plan->hold[static_cast<size_t>(h)], motions[h]->holds_lid = plan->lid[static_cast<size_t>(h)];
+  SettleInput in{&convention_, g.object_params.data(), L, g.object_points.data(), n, top, fps_};
+  for (int h = 0; h < 2; ++h)
+    if (hands[h]) in.hold[static_cast<size_t>(h)] = plan->hold[static_cast<size_t>(h)].data();
+  return settle_hands(*surface, in, {&left_hand_, &right_hand_}, hands);
 }
 
 inline Result<Model> Model::build(Result<WeightFile> file) {

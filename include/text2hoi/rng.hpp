@@ -35,6 +35,7 @@ enum class RngStream : uint64_t {
   initial_motion = 3,  // x_T of the diffusion sampler
   step_noise = 4,      // ε of every sampler step
   surface_points = 5,  // extra object points sampled on a mesh with too few vertices
+  verb_motion = 6,     // the parameters of a verb's object motion (verb.hpp; not the release's)
 };
 
 class Rng {

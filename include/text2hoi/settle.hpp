@@ -14,6 +14,7 @@
 // 1. Moving frames: the fastest of the object's points (posed by the object vector) is
 //    faster than hold_speed (central differences, one-sided at the ends), widened by one
 //    frame either way. An object cannot move by itself, so a hand must hold it there.
+//    (SettleInput::hold, per hand, replaces them with the frames hold.hpp planned.)
 // 2. Translation, settle_passes times: per frame and hand, the hand vertex with the least
 //    signed distance d to the object and the direction n in which the distance grows
 //    there. On a moving frame with d < reach the nearest vertex is to go to −grip_depth
@@ -103,6 +104,8 @@ class ObjectSurface {
   // `angle`, and in *away the unit direction in which it grows. Points farther than
   // `cutoff` from the surface get cutoff (and no direction).
   double distance(const Vec3d& p, double angle, double cutoff, Vec3d* away) const;
+  // The same to the top part alone (cutoff when the object has none).
+  double top_distance(const Vec3d& p, double angle, double cutoff, Vec3d* away) const;
   // A lower bound of |distance|: the distance of p to the parts' bounding boxes; 0 where p
   // may be inside. A point with a positive bound is outside the object.
   double box_distance(const Vec3d& p, double angle) const;
@@ -121,6 +124,9 @@ struct SettleInput {
   int64_t count = 0;
   const uint8_t* point_top = nullptr;  // [count] or null
   double fps = 30;
+  // Per hand (left, right): [frames], nonzero where the hand holds the object, in place of
+  // step 1's moving frames (hold.hpp plans them); null: the moving frames.
+  std::array<const uint8_t*, 2> hold{};
 };
 
 // Settles the present hands' vectors (null = absent) in place, [frames, layer.network_features()].
@@ -378,6 +384,18 @@ inline double ObjectSurface::box_distance(const Vec3d& p, double angle) const {
   return best;
 }
 
+inline double ObjectSurface::top_distance(const Vec3d& p, double angle, double cutoff, Vec3d* away) const {
+  for (const Part& part : parts_) {
+    if (!part.top) continue;
+    const detail::PartTurn turn(true, angle);
+    Vec3d dir{};
+    const double d = part.distance(turn.into(p), cutoff, &dir);
+    if (away && d < cutoff) *away = turn.back(dir);
+    return d;
+  }
+  return cutoff;
+}
+
 inline double ObjectSurface::distance(const Vec3d& p, double angle, double cutoff, Vec3d* away) const {
   double best = cutoff;
   for (size_t k = 0; k < parts_.size(); ++k) {
@@ -403,6 +421,7 @@ struct SettledHand {
   Vec3d opposition_axis{}, adduction_axis{};  // the thumb base's turns
   std::vector<uint8_t> finger_vertex[5];  // [V] per finger: the vertices its curl moves
   std::vector<float> vertices;            // [frames, V, 3] of params
+  const uint8_t* hold = nullptr;          // SettleInput::hold's mask of this hand, or null
 };
 
 // Object pose of each frame as rotation R (object → world, direct) and translation.
@@ -705,14 +724,16 @@ inline Status settle_hands(const ObjectSurface& surface, const SettleInput& in, 
     detail::SettledHand h;
     h.layer = layers[static_cast<size_t>(side)];
     h.params = params[static_cast<size_t>(side)];
+    h.hold = in.hold[static_cast<size_t>(side)];
     if (Status s = detail::prepare_hand(h, /*right=*/side == 1, options); !s) return s;
     hands.push_back(std::move(h));
   }
   for (detail::SettledHand& h : hands) {
+    const std::vector<uint8_t> held = h.hold ? std::vector<uint8_t>(h.hold, h.hold + in.frames) : moving;
     for (int pass = 0; pass < options.settle_passes; ++pass)
-      if (Status s = detail::translate_hand(h, surface, o, moving, in.frames, options); !s) return s;
-    if (Status s = detail::curl_fingers(h, surface, o, moving, in.frames, options); !s) return s;
-    if (Status s = detail::translate_hand(h, surface, o, moving, in.frames, options); !s) return s;
+      if (Status s = detail::translate_hand(h, surface, o, held, in.frames, options); !s) return s;
+    if (Status s = detail::curl_fingers(h, surface, o, held, in.frames, options); !s) return s;
+    if (Status s = detail::translate_hand(h, surface, o, held, in.frames, options); !s) return s;
   }
   return ok_status();
 }

@@ -76,6 +76,7 @@ void check_same(const t2h_generation* c, t2h::Generation cpp, const t2h::ObjectI
   const std::tuple<t2h_array, t2h_array, const t2h::HandMotion*> hands[] = {
       {T2H_ARRAY_RIGHT_PARAMS, T2H_ARRAY_RIGHT_REFINED, &cpp.right}, {T2H_ARRAY_LEFT_PARAMS, T2H_ARRAY_LEFT_REFINED, &cpp.left}};
   std::vector<std::pair<int, const t2h::Tensor*>> arrays = {{T2H_ARRAY_OBJECT_PARAMS, &cpp.object_params},
+                                                            {T2H_ARRAY_OBJECT_COARSE, &cpp.object_coarse},
                                                             {T2H_ARRAY_OBJECT_POINTS, &cpp.object_points},
                                                             {T2H_ARRAY_CONTACT_PROBABILITY, &cpp.contact_probability},
                                                             {T2H_ARRAY_CONTACT, &cpp.contact},
@@ -341,8 +342,8 @@ TEST_CASE("bad options, unknown objects and absent hands") {
   CHECK(t2h_generation_copy(g, T2H_ARRAY_LEFT_JOINTS, nullptr, 0, &count, &err) == T2H_NOT_FOUND);
   CHECK(std::string(err.message) ==
         "t2h_generation_copy: T2H_ARRAY_LEFT_JOINTS: the generation has no left hand (its hand type is right)");
-  CHECK(t2h_generation_array(g, t2h_array(15), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
-  CHECK(std::string(err.message) == "t2h_generation_array: there is no array 15");
+  CHECK(t2h_generation_array(g, t2h_array(16), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
+  CHECK(std::string(err.message) == "t2h_generation_array: there is no array 16");
   t2h_generation_free(g);
 }
 
@@ -531,4 +532,46 @@ TEST_CASE("no exception crosses the boundary; every code has a name") {
                          "buffer too small", "out of memory", "internal error"};
   for (int code = T2H_OK; code <= T2H_INTERNAL_ERROR; ++code) CHECK(std::string(t2h_status_code_name(t2h_status_code(code))) == names[code]);
   CHECK(std::string(t2h_status_code_name(t2h_status_code(15))) == "unknown");
+}
+
+TEST_CASE("the mesh's placement options reach the generation, which reports what was applied") {
+  Fixture& f = fixture();
+  t2h_generate_options o = short_run("Pick up the box.");
+  o.object_vertices = f.box.vertices.data();
+  o.object_vertex_count = f.box.vertex_count();
+  o.object_triangles = f.box.triangles.data();
+  o.object_triangle_count = f.box.triangle_count();
+  o.object_up = "-x";
+  o.object_units = "cm";
+  t2h_generation* g = generate(f.c, o);
+  t2h::GenerateOptions cpp;
+  cpp.text = o.text;
+  cpp.seed = o.seed;
+  cpp.frames = o.frames;
+  t2h::TriangleMesh box = f.box;
+  box.format = t2h::MeshFormat::memory;  // the C API's arrays are a mesh built in memory
+  cpp.object.mesh = &box;
+  cpp.object.placement.up = t2h::Axis::neg_x;
+  cpp.object.placement.units = t2h::LengthUnit::cm;
+  t2h::Result<t2h::Generation> expected = f.cpp.generate(cpp);
+  REQUIRE_MESSAGE(expected, expected.status().message());
+  check_same(g, *expected, cpp.object, o);
+  t2h_placement p;
+  REQUIRE(t2h_generation_placement(g, &p, nullptr) == T2H_OK);
+  CHECK(p.scale == 0.01);
+  CHECK(std::vector<double>(p.rotation, p.rotation + 9) == std::vector<double>(expected->placement.rotation.begin(), expected->placement.rotation.end()));
+  CHECK(std::string(p.notice).find("turned -x up (as given)") != std::string::npos);
+  REQUIRE(t2h_generation_notice_count(g) == 1);
+  CHECK(std::string(t2h_generation_notice(g, 0)) == p.notice);
+  CHECK(t2h_generation_notice(g, 1) == nullptr);
+  t2h_generation_free(g);
+
+  t2h_error err;
+  o.object_up = "sideways";
+  CHECK(t2h_generate(f.c, &o, &g, &err) == T2H_INVALID_ARGUMENT);
+  CHECK(std::string(err.message) == "t2h_generate: options->object_up: an up axis is x, y, z, -x, -y or -z, got 'sideways'");
+  o.object_up = nullptr;
+  o.keep_placement = 1;
+  CHECK(t2h_generate(f.c, &o, &g, &err) == T2H_INVALID_ARGUMENT);
+  CHECK(std::string(err.message) == "object placement: keeping the mesh's placement excludes an up axis, units or a fit size");
 }

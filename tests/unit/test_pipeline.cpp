@@ -69,7 +69,7 @@ t2h::HandType hand_type(const std::string& s) {
 
 }  // namespace
 
-TEST_CASE("settling changes the output hands only") {
+TEST_CASE("holding and settling change the output hands and the object's path only") {
   Fixture& f = fixture();
   t2h::GenerateOptions options = f.options;
   options.frames = 12;
@@ -80,7 +80,11 @@ TEST_CASE("settling changes the output hands only") {
   options.settle = true;
   auto settled = f.model.generate(options);
   REQUIRE_MESSAGE(settled, settled.status().message());
-  CHECK(raw->object_params.values() == settled->object_params.values());
+  CHECK(raw->object_params.values() == raw->object_coarse.values());
+  CHECK(raw->object_coarse.values() == settled->object_coarse.values());
+  CHECK(settled->object_params.shape() == settled->object_coarse.shape());
+  CHECK(raw->left.holds.empty());
+  CHECK(settled->left.holds.size() == 12);
   for (const auto& [a, b] : {std::pair{&raw->left, &settled->left}, std::pair{&raw->right, &settled->right}}) {
     CHECK(a->coarse.values() == b->coarse.values());
     CHECK(a->refined.values() == b->refined.values());

@@ -57,10 +57,24 @@ struct AlignedBytes {
   void operator()(uint8_t* p) const { std::free(p); }
 };
 
+const char* format_name(t2h::MeshFormat f) {
+  return f == t2h::MeshFormat::obj ? "obj" : f == t2h::MeshFormat::ply ? "ply" : f == t2h::MeshFormat::glb ? "glb" : "";
+}
+
 val mesh_value(const t2h::TriangleMesh& mesh) {
   val out = val::object();
   out.set("vertices", js_copy("Float32Array", mesh.vertices.data(), mesh.vertices.size()));
   out.set("triangles", js_copy("Uint32Array", mesh.triangles.data(), mesh.triangles.size()));
+  if (mesh.format != t2h::MeshFormat::memory) out.set("format", std::string(format_name(mesh.format)));
+  return out;
+}
+
+val placement_value(const t2h::Placement& p) {
+  val out = val::object();
+  out.set("scale", p.scale);
+  out.set("rotation", js_copy("Float64Array", p.rotation.data(), p.rotation.size()));
+  out.set("translation", js_copy("Float64Array", p.translation.data(), p.translation.size()));
+  out.set("notice", p.notice);
   return out;
 }
 
@@ -72,6 +86,8 @@ val hand_value(const t2h::HandMotion& hand) {
   out.set("coarse", js_copy("Float32Array", hand.coarse.data(), hand.coarse.values().size()));
   out.set("vertices", js_copy("Float32Array", hand.vertices.data(), hand.vertices.values().size()));
   out.set("joints", js_copy("Float32Array", hand.joints.data(), hand.joints.values().size()));
+  out.set("holds", js_copy("Uint8Array", hand.holds.data(), hand.holds.size()));
+  out.set("holdsLid", hand.holds_lid);
   out.set("paramCount", static_cast<double>(hand.params.cols()));
   out.set("vertexCount", static_cast<double>(hand.vertices.shape()[1]));
   out.set("jointCount", static_cast<double>(hand.joints.shape()[1]));
@@ -79,6 +95,28 @@ val hand_value(const t2h::HandMotion& hand) {
 }
 
 class WasmModel;
+
+// A caller's mesh and its placement options from index.js's checked object fields.
+t2h::Status read_mesh(const val& o, t2h::TriangleMesh& mesh, t2h::PlacementOptions& placement) {
+  copy_in(o["vertices"], mesh.vertices);
+  copy_in(o["triangles"], mesh.triangles);
+  const std::string format = o["format"].as<std::string>();
+  mesh.format = format == "obj" ? t2h::MeshFormat::obj : format == "ply" ? t2h::MeshFormat::ply
+                : format == "glb" ? t2h::MeshFormat::glb : t2h::MeshFormat::memory;
+  if (const std::string up = o["up"].as<std::string>(); !up.empty()) {
+    t2h::Result<t2h::Axis> axis = t2h::parse_axis(up);
+    if (!axis) return axis.status();
+    placement.up = *axis;
+  }
+  if (const std::string units = o["units"].as<std::string>(); !units.empty()) {
+    t2h::Result<t2h::LengthUnit> unit = t2h::parse_length_unit(units);
+    if (!unit) return unit.status();
+    placement.units = *unit;
+  }
+  placement.fit = o["fit"].as<double>();
+  placement.keep = o["keepPlacement"].as<bool>();
+  return t2h::ok_status();
+}
 
 class WasmGeneration {
  public:
@@ -89,13 +127,19 @@ class WasmGeneration {
     out.set("handType", std::string(t2h::hand_type_name(g.hand_type)));
     out.set("objectName", g.object_name);
     out.set("frames", static_cast<double>(g.frames));
+    out.set("verb", std::string(t2h::verb_name(g.verb)));
     out.set("left", hand_value(g.left));
     out.set("right", hand_value(g.right));
     val object = val::object();
     object.set("params", js_copy("Float32Array", g.object_params.data(), g.object_params.values().size()));
+    object.set("coarse", js_copy("Float32Array", g.object_coarse.data(), g.object_coarse.values().size()));
     object.set("paramCount", static_cast<double>(g.object_params.cols()));
     object.set("points", js_copy("Float32Array", g.object_points.data(), g.object_points.values().size()));
+    object.set("placement", placement_value(g.placement));
     out.set("object", object);
+    val notices = val::array();
+    for (const std::string& n : g.notices) notices.call<void>("push", n);
+    out.set("notices", notices);
     val contact = val::object();
     contact.set("probability", js_copy("Float32Array", g.contact_probability.data(), g.contact_probability.values().size()));
     contact.set("contact", js_copy("Float32Array", g.contact.data(), g.contact.values().size()));
@@ -172,6 +216,38 @@ class WasmModel {
     return out;
   }
 
+  // Where a generation would place the mesh `o` ({vertices, triangles, format, up, units,
+  // fit, keepPlacement} as generate's): {placement, size [3] (m, the model's axes), vertices
+  // (placed, the model's frame)}.
+  val place_mesh(const val& o) const {
+    t2h::TriangleMesh mesh;
+    t2h::PlacementOptions options;
+    if (t2h::Status s = read_mesh(o, mesh, options); !s) return failure(s);
+    if (t2h::Status s = t2h::validate_mesh(mesh); !s) return failure(s.with_context("object mesh"));
+    t2h::Result<t2h::Placement> p = t2h::plan_placement(mesh, model_->pipeline().scene_frame(), options);
+    if (!p) return failure(p.status());
+    const t2h::TriangleMesh placed = p->applied(mesh);
+    float lo[3] = {HUGE_VALF, HUGE_VALF, HUGE_VALF}, hi[3] = {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF};
+    for (size_t i = 0; i < placed.vertices.size(); ++i) lo[i % 3] = std::min(lo[i % 3], placed.vertices[i]), hi[i % 3] = std::max(hi[i % 3], placed.vertices[i]);
+    const double size[3] = {hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]};
+    val out = val::object();
+    out.set("placement", placement_value(*p));
+    out.set("size", js_copy("Float64Array", size, 3));
+    out.set("vertices", js_copy("Float32Array", placed.vertices.data(), placed.vertices.size()));
+    return success(out);
+  }
+
+  // The hand mesh in its rest pose (every rotation the identity, no translation), the
+  // model's frame: Float32Array [V * 3].
+  val rest_hand(bool right) const {
+    const t2h::HandLayer& layer = model_->pipeline().hand_layer(right);
+    std::vector<float> x(static_cast<size_t>(layer.network_features()), 0.f);
+    for (int64_t j = 0; j < layer.num_joints(); ++j) x[static_cast<size_t>(3 + 6 * j)] = x[static_cast<size_t>(6 + 6 * j)] = 1.f;
+    std::vector<float> vertices(static_cast<size_t>(layer.num_vertices() * 3)), joints(static_cast<size_t>(layer.num_output_joints() * 3));
+    if (t2h::Status s = layer.forward(layer.network_input(x.data(), 1), vertices.data(), joints.data()); !s) return failure(s);
+    return success(js_copy("Float32Array", vertices.data(), vertices.size()));
+  }
+
   val object_mesh(const std::string& name) const {
     t2h::Result<const t2h::Pipeline::CatalogueObject*> o = model_->pipeline().catalogue_object(name);
     if (!o) return failure(o.status());
@@ -187,7 +263,9 @@ class WasmModel {
   }
 
   // `o` is index.js's checked options: text, objectName, vertices/triangles/top (typed
-  // arrays or null), seed (decimal string), frames, hand ("" = from the text), steps,
+  // arrays or null), format ("obj", "ply", "glb" or "" for a mesh built in memory), up
+  // ("" = by format), units ("" = automatic), fit (0 = none), keepPlacement (placement.hpp),
+  // seed (decimal string), frames, hand ("" = from the text), steps,
   // sampler, ddimEta, guidance, refine, settle, threads (1 … the module's workers + 1; index.js
   // caps it), progress (a function returning true to go on).
   val generate(const val& o, WasmGeneration& out) const {
@@ -197,8 +275,7 @@ class WasmModel {
     options.text = o["text"].as<std::string>();
     options.object.name = o["objectName"].as<std::string>();
     if (!o["vertices"].isNull()) {
-      copy_in(o["vertices"], out.mesh_.vertices);
-      copy_in(o["triangles"], out.mesh_.triangles);
+      if (t2h::Status s = read_mesh(o, out.mesh_, options.object.placement); !s) return failure(s);
       options.object.mesh = &out.mesh_;
       if (!o["top"].isNull()) {
         copy_in(o["top"], out.vertex_top_);
@@ -277,6 +354,8 @@ EMSCRIPTEN_BINDINGS(text2hoi) {
       .function("load", &WasmModel::load)
       .function("info", &WasmModel::info)
       .function("objectMesh", &WasmModel::object_mesh)
+      .function("placeMesh", &WasmModel::place_mesh)
+      .function("restHand", &WasmModel::rest_hand)
       .function("handFaces", &WasmModel::hand_faces)
       .function("generate", &WasmModel::generate);
   emscripten::function("parseMesh", &parse_mesh);

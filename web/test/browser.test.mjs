@@ -117,8 +117,22 @@ test('the page generates and plays an interaction', async (t) => {
   assert.match(await page.textContent('#status'), /no area to sample points from/);
   const cube = [...[0, 1].flatMap((x) => [0, 1].flatMap((y) => [0, 1].map((z) => `v ${x * 0.08} ${y * 0.08} ${z * 0.08}`))),
     'f 1 3 4 2', 'f 5 6 8 7', 'f 1 2 6 5', 'f 3 7 8 4', 'f 1 5 7 3', 'f 2 4 8 6'].join('\n');
+  // The same cube in centimetres: scaled ×0.01, shown on the table with a hand beside it.
+  const cubeCm = cube.replace(/v (\S+) (\S+) (\S+)/g, (_, x, y, z) => `v ${x * 100} ${y * 100} ${z * 100}`);
+  await upload('cube_cm.obj', cubeCm);
+  await page.waitForFunction(() => /after ×0\.01/.test(document.getElementById('mesh-info').textContent));
+  assert.match(await page.textContent('#mesh-info'), /cube_cm\.obj: 8 vertices, 12 triangles; 8 × 8 × 8 cm after ×0\.01\. Placed: .*read as centimetres/);
+  const shown = await page.evaluate(() => window.text2hoiPage.preview());
+  assert.deepEqual(shown.map((o) => o.name), ['preview_object', 'preview_hand']);
+  assert.ok(Math.abs(shown[0].min[1]) < 1e-6 && Math.abs(shown[0].max[1] - 0.08) < 1e-6, `the cube stands on the table: ${JSON.stringify(shown[0])}`);
+  assert.ok(shown[1].min[0] > shown[0].max[0], 'the hand lies beside the cube');
+  // Its units given as metres: 8 m, which the page says no hand can take.
+  await page.selectOption('#mesh-units', 'm');
+  await page.waitForFunction(() => /800 × 800 × 800 cm/.test(document.getElementById('mesh-info').textContent));
+  assert.match(await page.textContent('#mesh-info'), /not a size a hand can take/);
+  await page.selectOption('#mesh-units', '');
   await upload('cube.obj', cube);
-  await page.waitForFunction(() => /8 vertices/.test(document.getElementById('mesh-info').textContent));
+  await page.waitForFunction(() => /cube\.obj: 8 vertices/.test(document.getElementById('mesh-info').textContent));
   await page.fill('#steps', '4');
   await page.click('#generate');
   await page.waitForFunction(() => /Done|error/i.test(document.getElementById('status').textContent), null, { timeout: 300_000 });

@@ -9,4 +9,7 @@ runs it; weights_tools/ must be on sys.path).
 | ``classifier`` | the GRU motion classifier; accuracy, FID, diversity, multimodality |
 | ``generate`` | ``text2hoi generate`` runs for held-out items |
 | ``table`` | the table's rows, targets and text |
+| ``plausibility`` | what a person watching sees: support, grip, floating, verb signatures (evaluate_plausibility.py) |
+| ``plausibility_prompts`` | that evaluation's own paraphrased prompts and foreign-mesh prompts |
+| ``foreign_meshes`` | meshes in other units, up axes and formats, each with its placed-by-hand twin |
 """

@@ -4,6 +4,9 @@
     runs = [Run(text, objects.argument(k), seed, json_path), ...]
     seconds = run_all("build/text2hoi", "model.t2h.gguf", runs, processes=2, options=["--steps", "50"])
 
+A Run's object None leaves the CLI to choose it from the text; its ``options`` are extra
+CLI arguments of that run alone (after run_all's).
+
 The object of an item is passed as the catalogue name whose mesh is the item's mesh when
 the weight file has one (it keeps an articulated object's lid labels), else as an OBJ
 written from the split's object table (exact float32 vertices; no lid labels: the CLI
@@ -25,7 +28,7 @@ import t2h_gguf
 
 __all__ = ["Run", "ObjectArguments", "run_all"]
 
-Run = collections.namedtuple("Run", "text object seed json")
+Run = collections.namedtuple("Run", "text object seed json options", defaults=((),))
 
 
 class ObjectArguments:
@@ -53,8 +56,9 @@ class ObjectArguments:
 
 def _one(cli, weights, run, options):
     glb = os.path.splitext(run.json)[0] + ".glb"
-    cmd = [cli, "generate", run.text, "--weights", weights, "--object", run.object, "--seed", str(run.seed),
-           "--json", run.json, "--out", glb, "--force", "--quiet"] + list(options)
+    cmd = [cli, "generate", run.text, "--weights", weights, "--seed", str(run.seed), "--json", run.json, "--out", glb,
+           "--force", "--quiet"] + (["--object", run.object] if run.object is not None else []) + list(options) \
+        + list(run.options)
     t = time.time()
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode:
