@@ -12,6 +12,9 @@
 #include <string>
 #include <vector>
 
+#include <signal.h>
+#include <unistd.h>
+
 // The embedded default model: where `cmake --install` puts it, else the source tree's
 // copy (both set by examples/CMakeLists.txt).
 #ifndef T2H_DEFAULT_WEIGHTS
@@ -48,10 +51,17 @@ const char* usage =
     "      --fit SIZE         scale the mesh so that its longest side is SIZE metres\n"
     "                         (0.005 … 2)\n"
     "      --keep-placement   keep the mesh file's numbers exactly (metres, the model's frame)\n"
+    "      --object-max-triangles N\n"
+    "                         show the mesh in the GLB simplified to at most N triangles\n"
+    "                         (vertex clustering; the generation samples, holds and settles\n"
+    "                         on the mesh as it is): a small file for a large mesh\n"
     "      --seed N           random seed, 0 … 2^64-1 (default 0): same seed, same result\n"
     "      --frames N         motion length in frames, 1 … the model's maximum (default:\n"
     "                         predicted from TEXT)\n"
-    "      --hand H           left, right or both (default: predicted from TEXT)\n"
+    "      --hand H           left, right or both (default: the hands TEXT names, else\n"
+    "                         predicted from TEXT by CLIP similarity)\n"
+    "      --hand-by-clip     the hand type by CLIP similarity alone, as the release does\n"
+    "                         (with --no-settle: the release's output)\n"
     "      --steps N          diffusion steps, 2 … the schedule's (default: all, 1000 = the\n"
     "                         release's DDPM); fewer run the respaced process, faster\n"
     "      --sampler S        ddpm (default) or ddim, for fewer steps\n"
@@ -59,8 +69,9 @@ const char* usage =
     "      --guidance S       classifier-free guidance scale, 0 … 20 (default 1 = none);\n"
     "                         above 1 follows TEXT more closely, twice the work per step\n"
     "      --no-refine        skip the hand refiner (the sampler's hands as they are)\n"
-    "      --no-settle        skip settling (hands onto the moving object, out of it,\n"
-    "                         fingers curled onto it; not a stage of the release)\n"
+    "      --no-settle        skip holding and settling (the object moved only in a\n"
+    "                         gripping hand, the verb's motion, the hands onto it and out\n"
+    "                         of it, fingers curled onto it; not stages of the release)\n"
     "      --threads N        threads to compute on, the result is the same for any N\n"
     "                         (default 0 = one per CPU)\n"
     "      --out FILE.glb     the animation (default text2hoi.glb)\n"
@@ -75,7 +86,10 @@ const char* usage =
     "  text2hoi --help        this text\n"
     "\n"
     "Exit status: 0 on success, 1 when the work failed (the message says why), 2 for a\n"
-    "bad command line.\n";
+    "bad command line. Options are checked before any work (those the weight file bounds\n"
+    "once it is open), and that the outputs can be written before the generation. Ctrl-C\n"
+    "or SIGTERM stops at once (in the diffusion, at its next step), writes nothing and\n"
+    "leaves no temporary file; the exit status is then the signal's.\n";
 
 int bad_usage(const std::string& message) {
   std::fprintf(stderr, "text2hoi: %s\n(see text2hoi --help)\n", message.c_str());
@@ -148,24 +162,54 @@ bool has_extension(const std::string& path, const char* ext) {
   return true;
 }
 
-bool file_exists(const std::string& path) {
-  if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
-    std::fclose(f);
-    return true;
+// Ctrl-C, SIGTERM and SIGHUP. During the diffusion the first one stops the generation at
+// its next step (the progress callback returns false) and generate() says where; anywhere
+// else, and at a second one, the temporary files of a write in progress are removed and the
+// program ends as the signal ends it. Async-signal-safe calls only.
+volatile std::sig_atomic_t interrupted = 0;  // the signal that asked to stop the diffusion
+volatile std::sig_atomic_t in_diffusion = 0;
+t2h::detail::TemporaryFiles temporaries;
+
+extern "C" void on_signal(int sig) {
+  if (in_diffusion && !interrupted) {
+    interrupted = sig;
+    return;
   }
-  return false;
+  temporaries.remove_all();
+  static const char message[] = "\ntext2hoi: interrupted\n";
+  const ssize_t written = ::write(STDERR_FILENO, message, sizeof message - 1);
+  (void)written;  // nothing to do if stderr is gone
+  ::signal(sig, SIG_DFL);
+  ::raise(sig);
+}
+
+void handle_signals() {
+  struct sigaction action {};
+  action.sa_handler = on_signal;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESTART;
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) ::sigaction(sig, &action, nullptr);
+}
+
+// Ends the program as the signal that interrupted it would have.
+[[noreturn]] void end_by(int sig) {
+  ::signal(sig, SIG_DFL);
+  ::raise(sig);
+  std::_Exit(128 + sig);
 }
 
 int generate(int argc, char** argv) {
   std::string text, weights, object, out = "text2hoi.glb", json;
   t2h::GenerateOptions options;
   bool force = false, quiet = false, have_text = false;
+  uint64_t max_triangles = 0;  // --object-max-triangles; 0 = the whole mesh
   for (int i = 0; i < argc; ++i) {
     const std::string arg = argv[i];
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
     if (arg == "--weights" || arg == "--object" || arg == "--seed" || arg == "--frames" || arg == "--hand" || arg == "--out" ||
         arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta" ||
-        arg == "--threads" || arg == "--guidance" || arg == "--up" || arg == "--units" || arg == "--fit") {
+        arg == "--threads" || arg == "--guidance" || arg == "--up" || arg == "--units" || arg == "--fit" ||
+        arg == "--object-max-triangles") {
       const char* v = value();
       if (!v) return bad_usage(arg + " needs a value");
       if (arg == "--weights") weights = v;
@@ -227,6 +271,8 @@ int generate(int argc, char** argv) {
           return bad_usage(std::string("--fit must be a size in metres, 0.005 … 2, got '") + v + "'");
         options.object.placement.fit = size;
       }
+      if (arg == "--object-max-triangles" && (!parse_u64(v, max_triangles) || max_triangles < 1 || max_triangles > t2h::max_mesh_triangles))
+        return bad_usage("--object-max-triangles must be a whole number 1 … " + std::to_string(t2h::max_mesh_triangles) + ", got '" + v + "'");
       if (arg == "--hand") {
         const std::string h = v;
         if (h == "left") options.hand = t2h::HandType::left;
@@ -238,6 +284,8 @@ int generate(int argc, char** argv) {
       options.refine = false;
     } else if (arg == "--no-settle") {
       options.settle = false;
+    } else if (arg == "--hand-by-clip") {
+      options.hand_from_words = false;
     } else if (arg == "--keep-placement") {
       options.object.placement.keep = true;
     } else if (arg == "--force") {
@@ -254,6 +302,7 @@ int generate(int argc, char** argv) {
     }
   }
   if (!have_text) return bad_usage("generate needs a TEXT");
+  if (t2h::Tokenizer::blank(text)) return bad_usage("TEXT is empty: say what the hands do, e.g. \"Pick up the mug with your right hand.\"");
   const t2h::PlacementOptions& placement = options.object.placement;
   const bool placement_asked = placement.keep || placement.up || placement.units || placement.fit != 0;
   if (placement.keep && (placement.up || placement.units || placement.fit != 0))
@@ -262,60 +311,104 @@ int generate(int argc, char** argv) {
   const bool object_is_file = has_extension(object, ".obj") || has_extension(object, ".ply") || has_extension(object, ".glb");
   if (placement_asked && !object_is_file)
     return bad_usage("--up, --units, --fit and --keep-placement apply to a mesh file given with --object");
+  if (max_triangles && !object_is_file) return bad_usage("--object-max-triangles applies to a mesh file given with --object");
   if (!has_extension(out, ".glb")) return bad_usage("--out must name a .glb file, got '" + out + "'");
   if (!json.empty() && t2h::detail::same_file(out, json))
     return bad_usage("--out and --json name the same file ('" + out + "', '" + json + "'): give each its own");
-  for (const std::string* path : {&out, &json})
-    if (!path->empty() && !force && file_exists(*path)) return fail("'" + *path + "' exists: pass --force to replace it");
 
   if (weights.empty()) {
-    weights = file_exists(T2H_DEFAULT_WEIGHTS) ? T2H_DEFAULT_WEIGHTS : T2H_SOURCE_WEIGHTS;
-    if (!file_exists(weights)) return fail("no --weights given and the default model is not at '" T2H_DEFAULT_WEIGHTS "' or '" T2H_SOURCE_WEIGHTS "'");
+    weights = t2h::detail::path_exists(T2H_DEFAULT_WEIGHTS) ? T2H_DEFAULT_WEIGHTS : T2H_SOURCE_WEIGHTS;
+    if (!t2h::detail::path_exists(weights))
+      return fail("no --weights given and the default model is not at '" T2H_DEFAULT_WEIGHTS "' or '" T2H_SOURCE_WEIGHTS "'");
   }
   t2h::Result<t2h::Model> model = t2h::Model::open(weights);
   if (!model) return fail(model.status().message());
   const t2h::Pipeline& pipeline = model->pipeline();
-  t2h::TriangleMesh mesh;
+
+  // The options the weight file bounds, before any work.
+  if (options.frames > pipeline.max_frames())
+    return bad_usage("--frames must be 1 … " + std::to_string(pipeline.max_frames()) + " for this model");
+  if (options.steps > pipeline.schedule().steps())
+    return bad_usage("--steps must be 2 … " + std::to_string(pipeline.schedule().steps()) + " for this model (its schedule's steps), got " +
+                     std::to_string(options.steps));
+  const auto& names = pipeline.object_names();
+  const auto has_mesh = [&pipeline](const std::string& name) { return bool(pipeline.catalogue_object(name)); };
+  if (!object_is_file && !object.empty()) {
+    if (std::find(names.begin(), names.end(), object) == names.end()) {
+      std::string known;
+      for (const std::string& n : names) known += (known.empty() ? "" : ", ") + n;
+      return bad_usage("unknown object '" + object + "' (the model's catalogue: " + (known.empty() ? "empty" : known) +
+                       "; or pass a .obj / .ply / .glb mesh)");
+    }
+    if (!has_mesh(object)) return bad_usage("--object " + object + ": " + pipeline.catalogue_object(object).status().message());
+    options.object.name = object;
+  } else if (object.empty() && std::none_of(names.begin(), names.end(), has_mesh)) {
+    return bad_usage(std::string("the weight file's catalogue has ") + (names.empty() ? "no objects" : "no meshes") +
+                     ": pass the object's mesh with --object FILE");
+  }
+
+  // The outputs can be written: checked now, not after the generation.
+  handle_signals();
+  for (const std::string* path : {&out, &json}) {
+    if (path->empty()) continue;
+    if (!force && t2h::detail::path_exists(*path)) return fail("'" + *path + "' exists: pass --force to replace it");
+    if (t2h::Status s = t2h::detail::check_output_path(*path, true, &temporaries); !s) return fail(s.message());
+  }
+
+  t2h::TriangleMesh mesh, shown_mesh;  // the generation's; the GLB's, with --object-max-triangles
   if (object_is_file) {
     t2h::Result<t2h::TriangleMesh> loaded = t2h::load_mesh(object);
     if (!loaded) return fail(loaded.status().message());
     mesh = std::move(*loaded);
     options.object.mesh = &mesh;
-  } else if (!object.empty()) {
-    const auto& names = pipeline.object_names();
-    if (std::find(names.begin(), names.end(), object) == names.end()) {
-      std::string known;
-      for (const std::string& n : names) known += (known.empty() ? "" : ", ") + n;
-      return fail("unknown object '" + object + "' (the model's catalogue: " + (known.empty() ? "empty" : known) +
-                  "; or pass a .obj / .ply / .glb mesh)");
+    if (max_triangles && mesh.triangle_count() > max_triangles) {  // before the generation, so that a failure comes first
+      t2h::Result<t2h::TriangleMesh> simplified = t2h::simplify_mesh(mesh, max_triangles);
+      if (!simplified) return fail(simplified.status().message());
+      std::fprintf(stderr, "text2hoi: note: the GLB shows the object simplified to %zu of its %zu triangles (--object-max-triangles)\n",
+                   simplified->triangle_count(), mesh.triangle_count());
+      shown_mesh = std::move(*simplified);
     }
-    options.object.name = object;
   }
-  if (options.frames > pipeline.max_frames())
-    return bad_usage("--frames must be 1 … " + std::to_string(pipeline.max_frames()) + " for this model");
   options.text = text;
   int shown = -1;  // the percentage on screen
-  if (!quiet) {
-    options.progress = [&shown](int64_t done, int64_t total) {
-      const int percent = static_cast<int>(100 * done / total);
-      if (percent == shown) return true;  // redraw only when the bar changes
-      shown = percent;
-      const int width = 40, filled = percent * width / 100;
-      std::fprintf(stderr, "\rdiffusion [%.*s%*s] %3d%% (%lld/%lld steps)", filled, "########################################",
-                   width - filled, "", percent, static_cast<long long>(done), static_cast<long long>(total));
-      if (done == total) std::fputc('\n', stderr);
-      return true;
-    };
-  }
+  int64_t steps_done = 0;
+  options.progress = [&](int64_t done, int64_t total) {
+    in_diffusion = done < total;
+    steps_done = done;
+    if (interrupted) return false;
+    const int percent = static_cast<int>(100 * done / total);
+    if (quiet || percent == shown) return true;  // redraw only when the bar changes
+    shown = percent;
+    const int width = 40, filled = percent * width / 100;
+    std::fprintf(stderr, "\rdiffusion [%.*s%*s] %3d%% (%lld/%lld steps)", filled, "########################################",
+                 width - filled, "", percent, static_cast<long long>(done), static_cast<long long>(total));
+    if (done == total) std::fputc('\n', stderr);
+    return true;
+  };
 
   t2h::Result<t2h::Generation> g = model->generate(options);
+  in_diffusion = 0;
+  if (interrupted) {
+    std::fprintf(stderr, "\ntext2hoi: interrupted: the generation stopped after %lld diffusion steps; nothing was written\n",
+                 static_cast<long long>(steps_done));
+    end_by(interrupted);
+  }
   if (!g) return fail(g.status().message());
   for (const std::string& notice : g->notices) std::fprintf(stderr, "text2hoi: note: %s\n", notice.c_str());
   std::fprintf(stderr, "hand type: %s; object: %s; length: %lld frames (%.1f s); %.1f s in all\n", t2h::hand_type_name(g->hand_type),
                g->object_name.empty() ? object.c_str() : g->object_name.c_str(), static_cast<long long>(g->frames),
                double(g->frames) / pipeline.fps(), g->timings.total / 1000);
 
-  t2h::Result<std::vector<uint8_t>> glb = t2h::generation_glb(*model, *g, options.object);
+  if (object_is_file) {
+    // The GLB's object: the simplified mesh, if any, as placed (in place: the generation is
+    // done with the mesh, so no copy of it is made).
+    if (!shown_mesh.triangles.empty()) mesh = std::move(shown_mesh);
+    g->placement.apply(mesh.vertices.data(), mesh.vertices.data(), mesh.vertex_count());
+  }
+  t2h::Result<std::vector<uint8_t>> glb =
+      object_is_file ? t2h::generation_glb(pipeline, *g, mesh, mesh.vertex_top.empty() ? nullptr : mesh.vertex_top.data(),
+                                           pipeline.scene_frame().up == t2h::Axis::pos_z)
+                     : t2h::generation_glb(*model, *g, options.object);
   if (!glb) return fail(glb.status().message());
   std::vector<t2h::detail::FileToWrite> files{{out, glb->data(), glb->size()}};
   std::string doc;
@@ -325,7 +418,7 @@ int generate(int argc, char** argv) {
     files.push_back({json, doc.data(), doc.size()});
   }
   // Both or neither: when either cannot be written, the files already there stay as they were.
-  if (t2h::Status s = t2h::detail::write_files_atomically(files, force); !s) return fail(s.message());
+  if (t2h::Status s = t2h::detail::write_files_atomically(files, force, &temporaries); !s) return fail(s.message());
   for (const t2h::detail::FileToWrite& file : files) std::fprintf(stderr, "wrote %s (%zu bytes)\n", file.path.c_str(), file.size);
   return 0;
 }

@@ -33,7 +33,9 @@
 //     text2hoi/clip.hpp         CLIP's text tower: token ids → c_text
 //     text2hoi/lookup.hpp       hand type and object name from c_text by CLIP similarity
 //   object, contact, length
-//     text2hoi/mesh_io.hpp      OBJ and PLY readers
+//     text2hoi/mesh_io.hpp      OBJ, PLY and GLB readers
+//     text2hoi/placement.hpp    a user's mesh into the model's frame (not the release's): up
+//                               axis, units, on the table
 //     text2hoi/geometry.hpp     farthest point sampling, normalisation, object posing
 //     text2hoi/pointnet.hpp     PointNet features of the object points
 //     text2hoi/cvae.hpp         the motion-length and contact-map CVAE decoders
@@ -43,7 +45,10 @@
 //   hands
 //     text2hoi/hand.hpp         the MANO hand layer: pose → vertices and 21 joints per frame
 //     text2hoi/refiner.hpp      the hand refiner: x̃ = x̂ + Δ from joints, object and contact
-//     text2hoi/settle.hpp       settling (not the release's): hands onto the moving object,
+//     text2hoi/hold.hpp         holding (not the release's): the object moved only in a
+//                               gripping hand, at rest on the table otherwise
+//     text2hoi/verb.hpp         the prompt's verb and its motion in the held object's path
+//     text2hoi/settle.hpp       settling (not the release's): hands onto the held object,
 //                               out of it, fingers curled onto its surface
 //   all of it, and out
 //     text2hoi/pipeline.hpp     Model / Pipeline: text + object → a Generation, in one call
@@ -71,6 +76,7 @@
 #include "text2hoi/clip.hpp"
 #include "text2hoi/lookup.hpp"
 #include "text2hoi/mesh_io.hpp"
+#include "text2hoi/placement.hpp"
 #include "text2hoi/geometry.hpp"
 #include "text2hoi/pointnet.hpp"
 #include "text2hoi/cvae.hpp"
@@ -79,6 +85,8 @@
 #include "text2hoi/hand.hpp"
 #include "text2hoi/refiner.hpp"
 #include "text2hoi/settle.hpp"
+#include "text2hoi/hold.hpp"
+#include "text2hoi/verb.hpp"
 #include "text2hoi/pipeline.hpp"
 #include "text2hoi/gltf.hpp"
 #include "text2hoi/export.hpp"

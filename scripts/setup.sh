@@ -13,6 +13,7 @@ packages=(
   nodejs                               # node + npm: glTF validation, the WASM package tests
   emscripten                           # the WebAssembly build (wasm/build.sh; 3.1.6 on Debian 12)
   chromium                             # headless browser of the page's test (driven by playwright-core)
+  blender                              # the GLB imported as a user would (tests/blender_import.py)
 )
 
 missing=()

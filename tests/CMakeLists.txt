@@ -140,6 +140,9 @@ if(T2H_PARITY_TESTS)
   set_tests_properties(ops_vs_pytorch PROPERTIES FIXTURES_REQUIRED op_references)
   set(T2H_CLIP_VOCAB "${PROJECT_SOURCE_DIR}/../shared/data/clip/bpe_simple_vocab_16e6.txt.gz" CACHE FILEPATH
       "CLIP's bpe_simple_vocab_16e6.txt.gz, read by the tokenizer and CLIP parity tests (never copied into the repo)")
+  # The converter refuses another dataset's checkpoints and keeps the dataset's pose mean.
+  add_test(NAME convert_checks_dataset COMMAND ${PY} -m unittest discover -s ${TOOLS}/tests -p test_convert.py)
+  set_tests_properties(convert_checks_dataset PROPERTIES ENVIRONMENT T2H_CLIP_VOCAB=${T2H_CLIP_VOCAB})
   t2h_unit_test(test_tokenizer unit/test_tokenizer.cpp)
   add_test(NAME tokenizer_references COMMAND ${PY} ${TOOLS}/tests/parity_tokenizer.py ${T2H_FIXTURES}/tokenizer.t2h.gguf
     ${T2H_FIXTURES}/tokenizer_synthetic.t2h.gguf --vocab ${T2H_CLIP_VOCAB})
@@ -250,7 +253,7 @@ if(T2H_PARITY_TESTS)
     add_test(NAME cli_generate_glb_valid COMMAND ${T2H_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/node/validate_gltf.mjs ${E2E}/cli.glb)
     t2h_expect_failure(cli_generate_keeps_existing 1 "cli.glb' exists: pass --force"
       $<TARGET_FILE:text2hoi_cli> generate x --weights ${E2E}/model.t2h.gguf --object ${E2E}/object.obj --out ${E2E}/cli.glb)
-    t2h_expect_failure(cli_generate_unknown_object 1 "unknown object 'spaceship'"
+    t2h_expect_failure(cli_generate_unknown_object 2 "unknown object 'spaceship'"
       $<TARGET_FILE:text2hoi_cli> generate x --weights ${E2E}/model.t2h.gguf --object spaceship --out ${E2E}/never.glb)
     set_tests_properties(cli_generate_glb_valid cli_generate_keeps_existing PROPERTIES FIXTURES_REQUIRED cli_glb)
     set_tests_properties(cli_generate_unknown_object PROPERTIES FIXTURES_REQUIRED e2e_small)
@@ -335,6 +338,14 @@ moved = max(abs(a - b) for u, v in zip(s['right']['params'], s['right']['refined
 assert moved > 1e-3, 'settling moved nothing'
 print('settled: hand vectors moved up to %.4f' % moved)" ${T2H_DEFAULT_OUT}/pass.json ${T2H_DEFAULT_OUT}/raw.json)
   set_tests_properties(default_model_settled PROPERTIES FIXTURES_REQUIRED "default_model_glb;default_model_raw")
+  # The GLB in Blender (Debian's, headless), imported as a user would: hands, object,
+  # animation, frame range, contact colours, poses against the JSON.
+  find_program(T2H_BLENDER blender)
+  if(T2H_BLENDER)
+    add_test(NAME default_model_blender COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/blender_import.py ${T2H_BLENDER}
+      ${T2H_DEFAULT_OUT}/pass.glb ${T2H_DEFAULT_OUT}/pass.json ${T2H_DEFAULT_OUT}/blender)
+    set_tests_properties(default_model_blender PROPERTIES FIXTURES_REQUIRED default_model_glb PASS_REGULAR_EXPRESSION " passed, 0 failed")
+  endif()
   # A user's mesh in other units, up axes and formats placed as the catalogue's objects sit.
   add_test(NAME cli_placement COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/cli_placement.py $<TARGET_FILE:text2hoi_cli>
     ${T2H_FIXTURES}/cli_placement)
@@ -358,7 +369,12 @@ if(T2H_BUILD_EXAMPLES)
   t2h_cli_refuses(frames_word 2 "--frames must be a positive whole number, got 'abc'" --frames abc)
   t2h_cli_refuses(frames_too_many 2 "--frames must be 1 … 150 for this model" --frames 151)
   t2h_cli_refuses(steps_one 2 "--steps must be a whole number 2" --steps 1)
-  t2h_cli_refuses(steps_too_many 1 "5000 steps requested; the schedule allows 2 to 1000" --steps 5000)
+  t2h_cli_refuses(steps_too_many 2 "--steps must be 2 … 1000 for this model \\(its schedule's steps\\), got 5000" --steps 5000)
+  # Options bounded by the weight file are checked before any work: before the mesh is read.
+  t2h_cli_refuses(steps_before_mesh 2 "--steps must be 2 … 1000 for this model" --steps 1001 --object /nonexistent/mug.obj)
+  t2h_cli_refuses(frames_before_mesh 2 "--frames must be 1 … 150 for this model" --frames 151 --object /nonexistent/mug.obj)
+  t2h_cli_refuses(object_unknown 2 "unknown object 'spaceship'" --object spaceship)
+  t2h_cli_refuses(max_triangles_without_mesh 2 "--object-max-triangles applies to a mesh file" --object-max-triangles 1000)
   t2h_cli_refuses(seed_negative 2 "--seed must be a whole number 0 … 2\\^64-1, got '-1'" --seed -1)
   t2h_cli_refuses(seed_overflow 2 "--seed must be a whole number 0 … 2\\^64-1" --seed 18446744073709551616)
   t2h_cli_refuses(threads 2 "--threads must be a whole number 0 … 256, got '999'" --threads 999)
@@ -378,21 +394,48 @@ if(T2H_BUILD_EXAMPLES)
   list(FILTER t2h_refusals INCLUDE REGEX "^cli_refuses_")
   set_tests_properties(cli_refusals_wrote_nothing PROPERTIES DEPENDS "${t2h_refusals}")
 
-  # Text that is empty, blank, 100 k characters or emoji still gives a generation (2 steps).
+  # Text that is empty or blank is refused as a bad command line (the usage hint follows);
+  # 100 k characters, or emoji around words, still give a generation (2 steps); words past
+  # the model's 22 tokens and a text without a word the vocabulary knows are notes.
   string(REPEAT "a" 100000 t2h_long_text)
-  foreach(kind empty blank long emoji)
+  string(ASCII 1 7 27 t2h_controls)
+  foreach(kind empty blank long emoji emoji_only controls cut)
+    set(expect "length: 8 frames.*wrote .*text_${kind}.glb")
     if(kind STREQUAL "empty")
       set(text "")
+      set(expect "TEXT is empty: say what the hands do.*see text2hoi --help")
     elseif(kind STREQUAL "blank")
       set(text " \t ")
+      set(expect "TEXT is empty: say what the hands do.*see text2hoi --help")
     elseif(kind STREQUAL "long")
       set(text "${t2h_long_text}")
-    else()
+      set(expect "note: the model reads 20 tokens of text.*\"aaaa+…\" was left out.*${expect}")
+    elseif(kind STREQUAL "emoji")
       set(text "🫖 ☕ pick up the mug 🙌")
+    elseif(kind STREQUAL "emoji_only")
+      set(text "🫖 ☕ 🙌")
+      set(expect "note: the text has no word the model's vocabulary knows.*${expect}")
+    elseif(kind STREQUAL "controls")
+      set(text "${t2h_controls}[1m")
+      set(expect "note: the text has no word the model's vocabulary knows.*${expect}")
+    else()
+      set(text "Pick up the mug with your right hand, lift it to your mouth, drink from it, and then put it down.")
+      set(expect "note: the model reads 20 tokens of text \\(its context of 22 with the start and end tokens\\), so \", and then put it down.\" was left out.*${expect}")
     endif()
     add_test(NAME cli_text_${kind} COMMAND text2hoi_cli generate "${text}" --steps 2 --frames 8 --quiet --force
       --out ${T2H_CLI_BAD}/text_${kind}.glb)
-    set_tests_properties(cli_text_${kind} PROPERTIES PASS_REGULAR_EXPRESSION "length: 8 frames.*wrote .*text_${kind}.glb")
+    set_tests_properties(cli_text_${kind} PROPERTIES PASS_REGULAR_EXPRESSION "${expect}")
+  endforeach()
+
+  # Hostile and unusual input, round two (issue #38; tests/cli_hostile.py says what each does).
+  set(t2h_hostile special_files force_json_folder outputs_first signal_diffusion signal_write)
+  if(NOT T2H_SANITIZE)
+    list(APPEND t2h_hostile large_mesh_memory)  # peak memory means nothing under AddressSanitizer
+  endif()
+  foreach(case ${t2h_hostile})
+    add_test(NAME cli_${case} COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/cli_hostile.py $<TARGET_FILE:text2hoi_cli>
+      ${T2H_FIXTURES}/cli_hostile ${case})
+    set_tests_properties(cli_${case} PROPERTIES PASS_REGULAR_EXPRESSION " passed, 0 failed" TIMEOUT 300)
   endforeach()
 
   # A failed run leaves the file it would have replaced as it was (--force or not).

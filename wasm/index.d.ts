@@ -75,7 +75,9 @@ export interface GenerateOptions {
   frames?: number;
   /** Run the hand refiner (default true). */
   refine?: boolean;
-  /** Settle the hands onto the object (default true; false gives the release's output). */
+  /** The hand type by CLIP similarity alone, as the release (default false: the hands the text names, else that). */
+  handByClip?: boolean;
+  /** Hold and settle (default true: the object moves only in a gripping hand, the verb shows, the fingers close on it; false gives the release's output). */
   settle?: boolean;
   /** Threads of this generation: 0 (default) = model.info.threads; else 1 … model.info.threads. */
   threads?: number;

@@ -220,7 +220,7 @@ function nativeRun(o, progress, maxThreads) {
     `options.seed must be an integer 0 … 2^53 − 1 (or a BigInt below 2^64), got ${String(seed)}`);
   for (const key of ['steps', 'frames']) check(o[key] === undefined || Number.isSafeInteger(o[key]), `options.${key} must be an integer, got ${String(o[key])}`);
   for (const key of ['ddimEta', 'guidance']) check(o[key] === undefined || typeof o[key] === 'number', `options.${key} must be a number, got ${describe(o[key])}`);
-  for (const key of ['refine', 'settle']) check(o[key] === undefined || typeof o[key] === 'boolean', `options.${key} must be a boolean, got ${describe(o[key])}`);
+  for (const key of ['refine', 'settle', 'handByClip']) check(o[key] === undefined || typeof o[key] === 'boolean', `options.${key} must be a boolean, got ${describe(o[key])}`);
   check(o.onProgress === undefined || typeof o.onProgress === 'function', `options.onProgress must be a function, got ${describe(o.onProgress)}`);
   const threads = o.threads === undefined || o.threads === 0 ? maxThreads : o.threads;
   check(Number.isInteger(threads) && threads >= 1 && threads <= maxThreads,
@@ -239,6 +239,7 @@ function nativeRun(o, progress, maxThreads) {
     guidance: o.guidance ?? 1,
     refine: o.refine ?? true,
     settle: o.settle ?? true,
+    handByClip: o.handByClip ?? false,
     threads,
     progress,
   };

@@ -12,7 +12,7 @@ const ui = {
   prompt: $('prompt'), examples: $('examples'), object: $('object'), meshFile: $('mesh-file'), meshInfo: $('mesh-info'),
   meshUp: $('mesh-up'), meshUnits: $('mesh-units'), seed: $('seed'), steps: $('steps'), hand: $('hand'), sampler: $('sampler'), generate: $('generate'),
   cancel: $('cancel'), progress: $('progress'), status: $('status'), downloadGlb: $('download-glb'), downloadJson: $('download-json'),
-  summary: $('summary'), threads: $('threads'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
+  summary: $('summary'), notices: $('notices'), threads: $('threads'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
 };
 
 // --- status and errors --------------------------------------------------------------
@@ -262,6 +262,9 @@ const replies = {
     ui.summary.textContent = `${summary.handType} hand${summary.handType === 'both' ? 's' : ''}, ${summary.objectName || 'your mesh'}, ` +
       `${summary.frames} frames (${(summary.frames / summary.fps).toFixed(1)} s), ${summary.contactPoints} contact points; ` +
       `${(t.total / 1000).toFixed(1)} s (diffusion ${(t.diffusion / 1000).toFixed(1)} s).`;
+    // What the generation did unasked: words past the model's context, a text of no known
+    // word, the mesh's placement.
+    ui.notices.replaceChildren(...summary.notices.map((n) => Object.assign(document.createElement('li'), { textContent: n })));
     await show(glb, summary);
     for (const el of [ui.downloadGlb, ui.downloadJson]) el.disabled = false;
     status('Done: playing.');
@@ -349,6 +352,7 @@ ui.generate.onclick = () => {
   const seed = Number(ui.seed.value), steps = Number(ui.steps.value);
   if (!Number.isSafeInteger(seed) || seed < 0) return status('The seed must be a whole number, 0 or more.', true);
   if (!Number.isInteger(steps)) return status('The number of steps must be a whole number.', true);
+  if (!ui.prompt.value.trim()) return status('The prompt is empty: say what the hands do, e.g. “Pick up the mug with your right hand.”', true);
   const options = { text: ui.prompt.value, seed, steps, sampler: ui.sampler.value };
   if (ui.hand.value) options.hand = ui.hand.value;
   if (mesh) options.object = { vertices: mesh.vertices, triangles: mesh.triangles, format: mesh.format, ...placementOptions() };

@@ -68,9 +68,11 @@ const handlers = {
     };
     generation = model.generate({ ...options, onProgress });
     const glb = generation.exportGLB();
-    const { handType, objectName, frames, fps, timings } = generation;
+    // notices: one sentence each of what the generation did unasked (the words cut at the
+    // model's context, a text without a known word, the mesh's placement).
+    const { handType, objectName, frames, fps, timings, notices } = generation;
     const contactPoints = generation.contact.contact.reduce((sum, c) => sum + c, 0);
-    postMessage({ type: 'result', glb, summary: { handType, objectName, frames, fps, timings, contactPoints } }, [glb.buffer]);
+    postMessage({ type: 'result', glb, summary: { handType, objectName, frames, fps, timings, contactPoints, notices } }, [glb.buffer]);
   },
 
   json() {

@@ -12,8 +12,15 @@ archive, or a plain state_dict file), CLIP's BPE vocabulary, and the user's own 
 model files (MANO's licence forbids shipping them, so the output of a conversion with
 MANO must not be redistributed either). Instead of MANO, --hand-file copies the hand
 layer (hand.* tensors, text2hoi.hand.* metadata) of another weight file, e.g. our open
-hand (weights_tools/open_hand/build_open_hand.py). --object-mesh NAME=FILE.obj adds a
-catalogue mesh (objects.NAME.vertices / .triangles) for a catalogue name.
+hand (weights_tools/open_hand/build_open_hand.py); where the release sets the pose mean
+of --dataset (flat for grab and h2o, MANO's hands_mean for arctic), that setting wins over
+the file's text2hoi.hand.flat_hand_mean, with a note when they differ. --object-mesh
+NAME=FILE.obj adds a catalogue mesh (objects.NAME.vertices / .triangles) for a catalogue
+name.
+
+Checkpoints of another dataset are refused before anything is written: TextHOM's object
+vector has 9 features (translation, rot6d) for grab and h2o, 10 (and the top part's angle)
+for arctic and synth.
 
 Output: the stages of weights_tools/FORMAT.md under their prefixes (clip, seq_cvae,
 pointfeat, contact_estimator, texthom, diffusion metadata, refiner, hand.right,
@@ -95,14 +102,38 @@ def read_obj(path):
     return np.asarray(vertices, np.float32), np.asarray(triangles, np.int32), labels
 
 
-def copy_hand_layer(writer, source):
-    """The hand.* tensors (as stored) and text2hoi.hand.* metadata of another weight file."""
+def object_features(dataset):
+    """The size of the dataset's object vector: translation, rot6d and, for articulated
+    objects, the top part's angle."""
+    return 10 if geometry.CONVENTIONS[dataset][1] else 9
+
+
+def check_object_features(state_dict, path, dataset):
+    """TextHOM's object features (init_fc_obj.fc.weight [d_model, O]) must be the dataset's:
+    the loader would refuse the file ("the stages disagree")."""
+    weight = state_dict.get("init_fc_obj.fc.weight")
+    if weight is None or len(weight.shape) != 2:
+        raise SystemExit(f"convert: '{path}' has no init_fc_obj.fc.weight [d_model, object features]: not a TextHOM checkpoint")
+    have, want = int(weight.shape[1]), object_features(dataset)
+    if have != want:
+        raise SystemExit(f"convert: '{path}' has {have} object features (init_fc_obj.fc.weight is {list(weight.shape)}), but "
+                         f"--dataset {dataset}'s object vector has {want}: the checkpoints are of another dataset")
+
+
+def copy_hand_layer(writer, source, flat_hand_mean):
+    """The hand.* tensors (as stored) and text2hoi.hand.* metadata of another weight file;
+    ``flat_hand_mean`` (None: the file's) replaces the file's setting, with a note when it differs."""
     tensors = [n for n in source.tensors if n.startswith("hand.")]
     if not tensors:
         raise SystemExit("convert: --hand-file has no hand.* tensors")
     for name in tensors:
         writer.add_tensor(name, source.tensor(name), source.tensors[name].dtype)
     for key, (type_, value) in source.metadata.items():
+        if key == "text2hoi.hand.flat_hand_mean" and flat_hand_mean is not None:
+            if bool(value) != flat_hand_mean:
+                print(f"convert: note: --hand-file's {key} is {bool(value)}; the dataset's release uses {flat_hand_mean}, "
+                      "which is written", file=sys.stderr)
+            value = flat_hand_mean
         if key.startswith("text2hoi.hand."):
             writer.add(key, value, type_)
 
@@ -168,6 +199,8 @@ def convert(args, command):
     for path in inputs:
         if not os.path.isfile(path):
             raise SystemExit(f"convert: input '{path}' does not exist")
+    texthom_state = load_checkpoint(args.texthom)
+    check_object_features(texthom_state, args.texthom, args.dataset)
 
     w = t2h_gguf.Writer(model_kind=args.kind or f"release.{args.dataset}", name=args.name or f"Text2HOI ({args.dataset})",
                         tool="weights_tools/convert.py", tool_version=CONVERTER_VERSION)
@@ -193,7 +226,7 @@ def convert(args, command):
     pointnet.export(w, load_checkpoint(args.pointfeat), dtype=args.dtype)
     cvae.export(w, load_checkpoint(args.contact_estimator), prefix="contact_estimator", dtype=args.dtype,
                 text_dim=text["embed_dim"])
-    texthom.export(w, load_checkpoint(args.texthom), dtype=args.dtype)
+    texthom.export(w, texthom_state, dtype=args.dtype)
     diffusion.export(w)
     refiner.export(w, load_checkpoint(args.refiner), dtype=args.dtype)
 
@@ -201,7 +234,7 @@ def convert(args, command):
     if models:
         hand.export(w, models, dtype=args.dtype, flat_hand_mean=DATASET_FLAT_HAND_MEAN[args.dataset])
     if args.hand_file:
-        copy_hand_layer(w, t2h_gguf.read(args.hand_file))
+        copy_hand_layer(w, t2h_gguf.read(args.hand_file), DATASET_FLAT_HAND_MEAN.get(args.dataset))
     w.write(args.out)
     return args.out
 

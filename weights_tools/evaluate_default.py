@@ -124,7 +124,7 @@ def main(argv=None):
         objs = generate.ObjectArguments(args.weights, heldout, work)
         path = lambda i, m: os.path.join(work, f"item{i:04d}_seed{m}.json")  # noqa: E731
         runs = {(i, m): generate.Run(str(heldout.a["text"][i]), objs.argument(int(heldout.a["object_index"][i])),
-                                     args.seed + m * len(heldout) + i, path(i, m))
+                                     args.seed + m * len(heldout) + i, path(i, m), objs.options(int(heldout.a["object_index"][i])))
                 for i in items for m in range(args.mm_seeds if i in mm_items else 1)}
         passes = handover.directed_passes()
         runs.update({("pass", j, m): generate.Run(text, name, args.seed + m, os.path.join(work, f"pass{j:02d}_seed{m}.json"))

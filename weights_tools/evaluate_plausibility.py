@@ -6,7 +6,8 @@
 
 Every prompt of evaluate/plausibility_prompts.py (seeds 0 .. --seeds - 1) runs through the
 CLI, which picks the object from the text; every foreign mesh of evaluate/foreign_meshes.py
-runs twice with its prompt, as the raw file and as its placed-by-hand twin (with --up z
+runs twice with its prompt, as the raw file (with the --up or --units a user states for it:
+ForeignMesh.stated) and as its placed-by-hand twin (with --up z
 where the CLI has that option). Each result (the JSON's output hands, posed with the weight
 file's hand layer; the mesh as the JSON's object.placement put it, identity when absent)
 and the held-out ground truth of --data (every sequence, or the first --gt-per-verb of each
@@ -247,7 +248,7 @@ def _generated_rows(report):
 
 
 def _foreign_rows(report):
-    lines = [f"foreign meshes ({report['seeds']} seeds each; raw: the file as given; twin: placed by hand"
+    lines = [f"foreign meshes ({report['seeds']} seeds each; raw: the file as given, with the --up or --units a user states when the file is not +y up or is in inches; twin: placed by hand"
              f"{', --up z' if report['twin_options'] else ''})",
              f"{'mesh':16}{'run':>5}{'error cm':>10}{'size cm':>9}{'start mm':>10}{'float %':>9}{'below':>7}"
              f"{'grip %':>8}{'pen mm':>12}{'verb':>6}"]
@@ -323,7 +324,7 @@ def main(argv=None):
             raw, twin = foreign_meshes.write(meshes[f.mesh], work)
             for s in range(seeds):
                 path = os.path.join(work, f"{f.mesh}_%s_seed{s}.json")
-                runs["raw", j, s] = (generate.Run(f.text, raw, s, path % "raw"), raw)
+                runs["raw", j, s] = (generate.Run(f.text, raw, s, path % "raw", meshes[f.mesh].stated if twin_options else ()), raw)
                 runs["twin", j, s] = (generate.Run(f.text, twin, s, path % "twin", twin_options), twin)
         options = (["--steps", str(steps)] if steps else []) + (["--sampler", sampler] if sampler else [])
         options += ["--threads", "1"] if args.processes > 1 else []

@@ -39,7 +39,7 @@ def main(argv=None):
     p.add_argument("--frames", type=int, default=6)
     p.add_argument("--size", type=int, default=320)
     p.add_argument("--coarse", action="store_true", help="the sampler's hands and object (before the refiner and holding)")
-    p.add_argument("--still", action="store_true", help="a still camera (default: it follows the object)")
+    p.add_argument("--still", action="store_true", help="a still camera on the whole motion (default: it follows the object)")
     args = p.parse_args(argv)
     with open(args.json) as f:
         gen = json.load(f)
@@ -58,8 +58,15 @@ def main(argv=None):
     x_hands = {side: gen[side][key] for side in ("left", "right") if side in gen}
     rotation = file.value("text2hoi.dataset.object_rotation")
     x_obj = gen["object"]["coarse" if args.coarse and "coarse" in gen["object"] else "params"]
+    view = None
+    if args.still:  # one camera on the whole motion: the box of the object's and the wrists' paths
+        o = np.asarray(x_obj, dtype=np.float64)
+        radius = float(np.linalg.norm(np.asarray(mesh[0], dtype=np.float64), axis=1).max())
+        points = [o[:, :3] + radius, o[:, :3] - radius] + [np.asarray(x)[:, :3] + hands[s].joints[0] for s, x in x_hands.items()]
+        lo, hi = np.min([p.min(0) for p in points], 0), np.max([p.max(0) for p in points], 0)
+        view = ((lo + hi) / 2, max(1.0, float(np.linalg.norm(hi - lo)) / 0.55))
     images = render.interaction_frames(mesh, x_obj, x_hands, hands, args.frames, (args.size, args.size),
-                                       follow=not args.still, rotation=rotation)
+                                       follow=not args.still, rotation=rotation, view=view)
     strip = render.tile(images, len(images))
     head = np.full((28, strip.shape[1], 3), 255, np.uint8)
     render.label(head, gen["prompt"][:strip.shape[1] // 8], scale=2, at=(6, 8))

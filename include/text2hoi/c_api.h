@@ -150,8 +150,9 @@ typedef struct t2h_generate_options {
   float guidance;                    // classifier-free guidance scale 0 … 20; 0 here means
                                      //   1 = none (the release), so that all-zero = defaults
   int skip_refiner;                  // nonzero: the sampler's hands as they are
-  int skip_settling;                 // nonzero: the refined hands as they are, the release's
-                                     //   output (settle.hpp)
+  int skip_settling;                 // nonzero: no holding or settling: the refined hands and the
+                                     //   sampler's object as they are, the release's output
+                                     //   (hold.hpp, settle.hpp; with hand_by_clip)
   int threads;                       // 0 = one per CPU; 1 = the calling thread only; the
                                      //   result is the same for any count
   t2h_progress_fn progress;          // may be NULL
@@ -161,6 +162,8 @@ typedef struct t2h_generate_options {
   const char* object_units;          // "m", "cm", "mm" or "in"; NULL = automatic
   double object_fit;                 // > 0: its longest side scaled to this many metres
   int keep_placement;                // nonzero: its numbers exactly as given
+  int hand_by_clip;                  // nonzero: the hand type by CLIP similarity alone (the
+                                     //   release's), not the hands the text names first
 } t2h_generate_options;
 
 // Runs the whole generation. The caller's arrays are copied: they may go once it returns.
@@ -407,6 +410,7 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
   }
   o.object.placement.fit = c.object_fit;
   o.object.placement.keep = c.keep_placement != 0;
+  o.hand_from_words = c.hand_by_clip == 0;
   if (c.object_vertices) {
     g.mesh.vertices.assign(c.object_vertices, c.object_vertices + 3 * c.object_vertex_count);
     g.mesh.triangles.assign(c.object_triangles, c.object_triangles + 3 * c.object_triangle_count);

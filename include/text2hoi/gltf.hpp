@@ -85,9 +85,14 @@ inline std::vector<float> vertex_normals(const float* p, size_t vertex_count, co
 
 namespace detail {
 
-// Collects binary data and the bufferView/accessor JSON that describes it.
+// Lays out binary data and the bufferView/accessor JSON that describes it: with `out`
+// null it only measures (offsets and size), else it copies the data to out + offset, a
+// zeroed buffer of at least the measured size (so the GLB is made in one allocation).
 class GlbBuilder {
  public:
+  explicit GlbBuilder(uint8_t* out = nullptr) : out_(out) {}
+  size_t size() const { return size_; }
+
   static constexpr int float_type = 5126, uint_type = 5125;
   static constexpr int array_buffer = 34962, element_buffer = 34963;
 
@@ -127,10 +132,8 @@ class GlbBuilder {
       j.end_object();
     }
     j.end_array();
-    j.key("buffers").begin_array().begin_object().key("byteLength").value(bin.size()).end_object().end_array();
+    j.key("buffers").begin_array().begin_object().key("byteLength").value(size_).end_object().end_array();
   }
-
-  std::vector<uint8_t> bin;
 
  private:
   struct View {
@@ -145,10 +148,9 @@ class GlbBuilder {
   };
 
   size_t append(const void* data, size_t bytes) {
-    while (bin.size() % 4) bin.push_back(0);  // accessor alignment
-    const size_t offset = bin.size();
-    const auto* p = static_cast<const uint8_t*>(data);
-    bin.insert(bin.end(), p, p + bytes);
+    const size_t offset = (size_ + 3) / 4 * 4;  // accessor alignment (zero bytes between)
+    if (out_ && bytes) std::memcpy(out_ + offset, data, bytes);
+    size_ = offset + bytes;
     return offset;
   }
   int add_accessor(size_t offset, size_t bytes, int component, size_t count, const char* type, int target,
@@ -159,6 +161,8 @@ class GlbBuilder {
     return static_cast<int>(accessors_.size() - 1);
   }
 
+  uint8_t* out_;
+  size_t size_ = 0;
   std::vector<View> views_;
   std::vector<Accessor> accessors_;
 };
@@ -194,118 +198,124 @@ inline Result<std::vector<uint8_t>> encode_glb(const GltfScene& scene) {
   for (const GltfBody& b : scene.bodies)
     if (Status s = detail::check_body(b, scene.frames); !s) return s;
 
-  detail::GlbBuilder bin;
-  detail::JsonWriter j;
-  const int frames = scene.frames;
-  std::vector<float> times(static_cast<size_t>(frames));
-  for (int f = 0; f < frames; ++f) times[f] = static_cast<float>(f) / scene.fps;
-  const bool animated = frames > 1;
-  const int time_accessor = animated ? bin.add_floats(times.data(), times.size(), 1, "SCALAR", 0, true) : -1;
+  // The scene's buffers and JSON, laid out by `bin` (measured, then written: the same layout).
+  const auto lay_out = [&scene](detail::GlbBuilder& bin) {
+    detail::JsonWriter j;
+    const int frames = scene.frames;
+    std::vector<float> times(static_cast<size_t>(frames));
+    for (int f = 0; f < frames; ++f) times[f] = static_cast<float>(f) / scene.fps;
+    const bool animated = frames > 1;
+    const int time_accessor = animated ? bin.add_floats(times.data(), times.size(), 1, "SCALAR", 0, true) : -1;
 
-  j.begin_object();
-  j.key("asset").begin_object().key("version").value("2.0").key("generator").value(scene.generator).end_object();
-  j.key("scene").value(0);
-  j.key("scenes").begin_array().begin_object().key("nodes").begin_array();
-  for (size_t i = 0; i < scene.bodies.size(); ++i) j.value(i);
-  j.end_array().end_object().end_array();
-
-  j.key("nodes").begin_array();
-  for (size_t i = 0; i < scene.bodies.size(); ++i) j.begin_object().key("name").value(scene.bodies[i].name).key("mesh").value(i).end_object();
-  j.end_array();
-
-  j.key("materials").begin_array();
-  for (const GltfBody& b : scene.bodies) {
-    j.begin_object().key("name").value(b.name + "_material").key("pbrMetallicRoughness").begin_object();
-    j.key("baseColorFactor").array(b.base_color.data(), 4).key("metallicFactor").value(0.0).key("roughnessFactor").value(b.roughness);
-    j.end_object().key("doubleSided").value(true).end_object();
-  }
-  j.end_array();
-
-  // Meshes; the animation channels are gathered on the way.
-  struct Channel {
-    int node, output;
-    const char* path;
-  };
-  std::vector<Channel> channels;
-  j.key("meshes").begin_array();
-  for (size_t i = 0; i < scene.bodies.size(); ++i) {
-    const GltfBody& b = scene.bodies[i];
-    const size_t v = b.positions.size() / 3;
-    const std::vector<float> normals = vertex_normals(b.positions.data(), v, b.triangles);
-    const int pos = bin.add_floats(b.positions.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, true);
-    const int nor = bin.add_floats(normals.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);
-    const int col = b.colors.empty() ? -1 : bin.add_floats(b.colors.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);
-    const int idx = bin.add_indices(b.triangles);
-    const bool deforming = animated && !b.frame_positions.empty();
-
-    j.begin_object().key("name").value(b.name).key("primitives").begin_array().begin_object();
-    j.key("attributes").begin_object().key("POSITION").value(pos).key("NORMAL").value(nor);
-    if (col >= 0) j.key("COLOR_0").value(col);
-    j.end_object().key("indices").value(idx).key("material").value(i).key("mode").value(4);
-    if (deforming) {
-      // Target k moves the rest mesh (frame 0) to frame k + 1.
-      j.key("targets").begin_array();
-      std::vector<float> delta(v * 3), delta_n(v * 3);
-      for (int f = 1; f < frames; ++f) {
-        const float* fp = b.frame_positions.data() + size_t(f) * v * 3;
-        const std::vector<float> fn = vertex_normals(fp, v, b.triangles);
-        for (size_t k = 0; k < v * 3; ++k) {
-          delta[k] = fp[k] - b.positions[k];
-          delta_n[k] = fn[k] - normals[k];
-        }
-        const int dp = bin.add_floats(delta.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, true);
-        const int dn = bin.add_floats(delta_n.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);
-        j.begin_object().key("POSITION").value(dp).key("NORMAL").value(dn).end_object();
-      }
-      j.end_array();
-    }
-    j.end_object().end_array();
-    if (deforming) {
-      std::vector<float> zeros(size_t(frames - 1), 0.f);
-      j.key("weights").array(zeros);
-      std::vector<float> weights(size_t(frames) * size_t(frames - 1), 0.f);  // one-hot per key frame
-      for (int f = 1; f < frames; ++f) weights[size_t(f) * (frames - 1) + (f - 1)] = 1.f;
-      channels.push_back({int(i), bin.add_floats(weights.data(), weights.size(), 1, "SCALAR", 0, false), "weights"});
-    }
-    j.end_object();
-    if (animated && !b.frame_translation.empty()) {
-      channels.push_back({int(i), bin.add_floats(b.frame_translation.data(), size_t(frames), 3, "VEC3", 0, false), "translation"});
-      channels.push_back({int(i), bin.add_floats(b.frame_rotation.data(), size_t(frames), 4, "VEC4", 0, false), "rotation"});
-    }
-  }
-  j.end_array();
-
-  if (!channels.empty()) {
-    j.key("animations").begin_array().begin_object().key("name").value("text2hoi");
-    j.key("samplers").begin_array();
-    for (const Channel& c : channels)
-      j.begin_object().key("input").value(time_accessor).key("output").value(c.output).key("interpolation").value("LINEAR").end_object();
-    j.end_array().key("channels").begin_array();
-    for (size_t k = 0; k < channels.size(); ++k)
-      j.begin_object().key("sampler").value(k).key("target").begin_object().key("node").value(channels[k].node).key("path").value(channels[k].path).end_object().end_object();
+    j.begin_object();
+    j.key("asset").begin_object().key("version").value("2.0").key("generator").value(scene.generator).end_object();
+    j.key("scene").value(0);
+    j.key("scenes").begin_array().begin_object().key("nodes").begin_array();
+    for (size_t i = 0; i < scene.bodies.size(); ++i) j.value(i);
     j.end_array().end_object().end_array();
-  }
+
+    j.key("nodes").begin_array();
+    for (size_t i = 0; i < scene.bodies.size(); ++i) j.begin_object().key("name").value(scene.bodies[i].name).key("mesh").value(i).end_object();
+    j.end_array();
+
+    j.key("materials").begin_array();
+    for (const GltfBody& b : scene.bodies) {
+      j.begin_object().key("name").value(b.name + "_material").key("pbrMetallicRoughness").begin_object();
+      j.key("baseColorFactor").array(b.base_color.data(), 4).key("metallicFactor").value(0.0).key("roughnessFactor").value(b.roughness);
+      j.end_object().key("doubleSided").value(true).end_object();
+    }
+    j.end_array();
+
+    // Meshes; the animation channels are gathered on the way.
+    struct Channel {
+      int node, output;
+      const char* path;
+    };
+    std::vector<Channel> channels;
+    j.key("meshes").begin_array();
+    for (size_t i = 0; i < scene.bodies.size(); ++i) {
+      const GltfBody& b = scene.bodies[i];
+      const size_t v = b.positions.size() / 3;
+      const std::vector<float> normals = vertex_normals(b.positions.data(), v, b.triangles);
+      const int pos = bin.add_floats(b.positions.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, true);
+      const int nor = bin.add_floats(normals.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);
+      const int col = b.colors.empty() ? -1 : bin.add_floats(b.colors.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);
+      const int idx = bin.add_indices(b.triangles);
+      const bool deforming = animated && !b.frame_positions.empty();
+
+      j.begin_object().key("name").value(b.name).key("primitives").begin_array().begin_object();
+      j.key("attributes").begin_object().key("POSITION").value(pos).key("NORMAL").value(nor);
+      if (col >= 0) j.key("COLOR_0").value(col);
+      j.end_object().key("indices").value(idx).key("material").value(i).key("mode").value(4);
+      if (deforming) {
+        // Target k moves the rest mesh (frame 0) to frame k + 1.
+        j.key("targets").begin_array();
+        std::vector<float> delta(v * 3), delta_n(v * 3);
+        for (int f = 1; f < frames; ++f) {
+          const float* fp = b.frame_positions.data() + size_t(f) * v * 3;
+          const std::vector<float> fn = vertex_normals(fp, v, b.triangles);
+          for (size_t k = 0; k < v * 3; ++k) {
+            delta[k] = fp[k] - b.positions[k];
+            delta_n[k] = fn[k] - normals[k];
+          }
+          const int dp = bin.add_floats(delta.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, true);
+          const int dn = bin.add_floats(delta_n.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);
+          j.begin_object().key("POSITION").value(dp).key("NORMAL").value(dn).end_object();
+        }
+        j.end_array();
+      }
+      j.end_object().end_array();
+      if (deforming) {
+        std::vector<float> zeros(size_t(frames - 1), 0.f);
+        j.key("weights").array(zeros);
+        std::vector<float> weights(size_t(frames) * size_t(frames - 1), 0.f);  // one-hot per key frame
+        for (int f = 1; f < frames; ++f) weights[size_t(f) * (frames - 1) + (f - 1)] = 1.f;
+        channels.push_back({int(i), bin.add_floats(weights.data(), weights.size(), 1, "SCALAR", 0, false), "weights"});
+      }
+      j.end_object();
+      if (animated && !b.frame_translation.empty()) {
+        channels.push_back({int(i), bin.add_floats(b.frame_translation.data(), size_t(frames), 3, "VEC3", 0, false), "translation"});
+        channels.push_back({int(i), bin.add_floats(b.frame_rotation.data(), size_t(frames), 4, "VEC4", 0, false), "rotation"});
+      }
+    }
+    j.end_array();
+
+    if (!channels.empty()) {
+      j.key("animations").begin_array().begin_object().key("name").value("text2hoi");
+      j.key("samplers").begin_array();
+      for (const Channel& c : channels)
+        j.begin_object().key("input").value(time_accessor).key("output").value(c.output).key("interpolation").value("LINEAR").end_object();
+      j.end_array().key("channels").begin_array();
+      for (size_t k = 0; k < channels.size(); ++k)
+        j.begin_object().key("sampler").value(k).key("target").begin_object().key("node").value(channels[k].node).key("path").value(channels[k].path).end_object().end_object();
+      j.end_array().end_object().end_array();
+    }
   bin.write_views_and_accessors(j);
-  j.end_object();
+    j.end_object();
+    std::string json = j.str();
+    while (json.size() % 4) json += ' ';
+    return json;
+  };
+  detail::GlbBuilder measured;
+  const std::string json = lay_out(measured);
 
   // GLB container: 12-byte header, JSON chunk (space-padded), BIN chunk (zero-padded).
-  std::string json = j.str();
-  while (json.size() % 4) json += ' ';
-  std::vector<uint8_t> data = std::move(bin.bin);
-  while (data.size() % 4) data.push_back(0);
-  std::vector<uint8_t> glb;
-  auto put32 = [&](uint32_t x) {
-    for (int k = 0; k < 4; ++k) glb.push_back(uint8_t(x >> (8 * k)));
+  const size_t data_size = (measured.size() + 3) / 4 * 4, data_at = 12 + 8 + json.size() + 8;
+  std::vector<uint8_t> glb(data_at + data_size, 0);
+  uint8_t* at = glb.data();
+  auto put32 = [&at](uint32_t x) {
+    for (int k = 0; k < 4; ++k) *at++ = uint8_t(x >> (8 * k));
   };
   put32(0x46546C67u);  // "glTF"
   put32(2);
-  put32(static_cast<uint32_t>(12 + 8 + json.size() + 8 + data.size()));
+  put32(static_cast<uint32_t>(glb.size()));
   put32(static_cast<uint32_t>(json.size()));
   put32(0x4E4F534Au);  // "JSON"
-  glb.insert(glb.end(), json.begin(), json.end());
-  put32(static_cast<uint32_t>(data.size()));
+  at = std::copy(json.begin(), json.end(), at);
+  put32(static_cast<uint32_t>(data_size));
   put32(0x004E4942u);  // "BIN\0"
-  glb.insert(glb.end(), data.begin(), data.end());
+  detail::GlbBuilder written(glb.data() + data_at);
+  lay_out(written);
   return glb;
 }
 

@@ -27,7 +27,8 @@
 // 2. The object's path (held_path): spans of frames in which some hand holds the body (a
 //    lid alone does not carry it). Outside them the object rests: where the previous span
 //    left it, or, before the first, in its sampled first pose lowered or raised onto the
-//    support (unless held from the first frame more than release_height above it). In a span it moves as the sampled object moves from the span's first frame
+//    support (unless held from the first frame more than release_height above it and
+//    HoldPlan::may_start_up). In a span it moves as the sampled object moves from the span's first frame
 //    (its relative motion, smoothed over frames with σ = smooth_frames, applied to the pose
 //    it rests in: the network's object may jump 10 cm in a frame). A verb's motion (verb.hpp) is
 //    then added to each span. A span that ends before the last frame ends with the
@@ -39,7 +40,9 @@
 // 3. The hands (attach_hands): for each run of frames a hand holds, the frame of its run
 //    where it is nearest to the sampled object gives its grip, the hand's pose relative to
 //    the object (or the lid) then; the grip is moved onto the surface (its nearest vertex
-//    grip_depth in, along the surface's normal, three times), and on every frame of the run
+//    grip_depth in, along the surface's normal, three times) and, when too few fingertips
+//    are near the surface for settling to close them on it, turned about the contact
+//    point to where most are (detail::GripSearch), and on every frame of the run
 //    the hand is that grip on the object's path: rigidly carried. Over reach_frames before
 //    a run the hand goes from its own path to the grip, and over as many after it back
 //    (minimum jerk in translation, slerp of every joint's rotation).
@@ -123,6 +126,7 @@ struct HoldPlan {
   std::array<std::vector<double>, 2> gap;    // per hand: [frames] nearest vertex to the sampled object (m)
   double support = 0;                        // the support's height along up (m)
   Vec3d up{0, 0, 1};
+  bool may_start_up = true;                  // false: the object starts on the support (verb.hpp: all but put down)
 };
 
 ObjectPath object_path(const ObjectConvention& convention, const float* object_params, int64_t frames);
@@ -561,7 +565,8 @@ inline ObjectPath held_path(const HoldScene& scene, HoldPlan& plan, const Object
 
   // The body: at rest between spans, moved as the sampled object moves within them.
   // It starts on the support unless it is held up in the air from the first frame.
-  const bool starts_up = !body.empty() && body[0].first == 0 && lowest(sampled.pose[0]) - plan.support > options.release_height;
+  const bool starts_up = plan.may_start_up && !body.empty() && body[0].first == 0 &&
+                         lowest(sampled.pose[0]) - plan.support > options.release_height;
   RigidPose rest = starts_up ? sampled.pose[0] : onto_support(sampled.pose[0]);
   raise_above_support(rest);
   int64_t f = 0;
@@ -626,6 +631,85 @@ inline ObjectPath held_path(const HoldScene& scene, HoldPlan& plan, const Object
   return path;
 }
 
+namespace detail {
+
+// A grip of one hand on the object (its frame): moved onto the surface, its nearest vertex
+// grip_depth in, and, when fewer than a grip's fingertips are then within settling's reach
+// (the thumb and two fingers, or four fingers), the best of the hand turned about that
+// contact point by ±0.4, ±0.8, ±1.2 and ±1.6 rad about the surface normal and two axes across it: the
+// most fingertips within reach (the thumb counting 1.5), the least turn on ties.
+struct GripSearch {
+  const HandLayer* layer;
+  const ObjectSurface* surface;
+  bool lid;      // onto the lid alone
+  double angle;  // the lid's angle
+  const float* x;  // the hand's vector on the grip's frame (its fingers)
+  Vec3d j0;
+  HoldOptions options;
+  static constexpr double tip_reach = 0.02;  // settle.hpp's: a fingertip this near is curled onto the surface
+
+  struct Placed {
+    RigidPose grip;
+    Vec3d contact{0, 0, 0}, away{0, 0, 0};
+    double score = 0;
+  };
+
+  double distance(const Vec3d& p, Vec3d* away) const {
+    return lid ? surface->top_distance(p, angle, 1.0, away) : surface->distance(p, angle, 1.0, away);
+  }
+
+  // `grip` moved onto the surface (three passes) and scored.
+  Result<Placed> place(RigidPose grip) const {
+    const int64_t width = layer->network_features(), nv = layer->num_vertices();
+    std::vector<float> xk(x, x + width), vk;
+    Placed out;
+    for (int pass = 0; pass < 3; ++pass) {
+      set_hand_pose(grip, j0, xk.data());
+      if (Status s = forward_hand(*layer, xk.data(), 1, vk); !s) return s;
+      double nearest = HUGE_VAL;
+      for (int64_t v = 0; v < nv; ++v) {
+        const Vec3d p{vk[static_cast<size_t>(3 * v)], vk[static_cast<size_t>(3 * v + 1)], vk[static_cast<size_t>(3 * v + 2)]};
+        Vec3d dir{};
+        const double d = distance(p, &dir);
+        if (d < nearest) nearest = d, out.away = dir, out.contact = p;
+      }
+      if (!(nearest < 1.0)) break;
+      const double by = -options.grip_depth - nearest;
+      for (int d = 0; d < 3; ++d) grip.t[d] += by * out.away[d], out.contact[d] += by * out.away[d];
+    }
+    set_hand_pose(grip, j0, xk.data());
+    if (Status s = forward_hand(*layer, xk.data(), 1, vk); !s) return s;
+    const std::vector<int64_t>& tips = layer->tip_vertices();
+    for (size_t t = 0; t < tips.size(); ++t) {
+      const float* p = &vk[static_cast<size_t>(3 * tips[t])];
+      if (std::fabs(distance({p[0], p[1], p[2]}, nullptr)) < tip_reach) out.score += t + 1 == tips.size() ? 1.5 : 1.0;
+    }
+    out.grip = grip;
+    return out;
+  }
+
+  Result<RigidPose> best(const RigidPose& start) const {
+    Result<Placed> first = place(start);
+    if (!first) return first.status();
+    Placed best = *first;
+    if (best.score >= 3.5) return best.grip;  // the thumb and two fingers, or four fingers
+    const Vec3d n = unit(best.away);
+    Vec3d a = unit(cross(n, std::fabs(n[0]) < 0.9 ? Vec3d{1, 0, 0} : Vec3d{0, 1, 0}));
+    const Vec3d axes[3] = {n, a, cross(n, a)};
+    double best_turn = 0;
+    for (const Vec3d& axis : axes)
+      for (double turn : {-1.6, -1.2, -0.8, -0.4, 0.4, 0.8, 1.2, 1.6}) {
+        const RigidPose turned_grip = turned(first->grip, rotation_about(axis, turn), first->contact);
+        Result<Placed> c = place(turned_grip);
+        if (!c) return c.status();
+        if (c->score > best.score || (c->score == best.score && std::fabs(turn) < best_turn)) best = *c, best_turn = std::fabs(turn);
+      }
+    return best.grip;
+  }
+};
+
+}  // namespace detail
+
 inline Status attach_hands(const HoldScene& scene, const HoldPlan& plan, const ObjectPath& sampled, const ObjectPath& path,
                            std::array<float*, 2> hands, const HoldOptions& options) {
   const int64_t L = scene.frames;
@@ -633,7 +717,7 @@ inline Status attach_hands(const HoldScene& scene, const HoldPlan& plan, const O
     float* x = hands[static_cast<size_t>(h)];
     if (!x || plan.hold[static_cast<size_t>(h)].empty()) continue;
     const HandLayer& layer = *scene.layers[static_cast<size_t>(h)];
-    const int64_t width = layer.network_features(), nv = layer.num_vertices(), joints = layer.num_joints();
+    const int64_t width = layer.network_features(), joints = layer.num_joints();
     const Vec3d j0 = detail::rest_root(layer);
     const std::vector<float> own(x, x + L * width);  // the hand's path before it holds
     const bool lid = plan.lid[static_cast<size_t>(h)];
@@ -648,26 +732,10 @@ inline Status attach_hands(const HoldScene& scene, const HoldPlan& plan, const O
       const std::vector<double>& gap = plan.gap[static_cast<size_t>(h)];
       const int64_t k = std::min_element(gap.begin() + a, gap.begin() + b + 1) - gap.begin();
       // The grip: the hand relative to the sampled object on frame k, moved onto its surface.
-      RigidPose grip = compose(inverse(sampled.pose[static_cast<size_t>(k)]), detail::hand_pose(&own[static_cast<size_t>(k * width)], j0));
-      std::vector<float> vk;
-      for (int pass = 0; pass < 3; ++pass) {
-        std::vector<float> xk(own.begin() + k * width, own.begin() + (k + 1) * width);
-        detail::set_hand_pose(grip, j0, xk.data());  // in the object's frame
-        if (Status s = detail::forward_hand(layer, xk.data(), 1, vk); !s) return s;
-        // The nearest vertex to the object (a lid grip: to the lid), and the way out there.
-        double nearest = HUGE_VAL;
-        Vec3d away{0, 0, 0};
-        const double angle = sampled.angle[static_cast<size_t>(k)];
-        for (int64_t v = 0; v < nv; ++v) {
-          const Vec3d p{vk[static_cast<size_t>(3 * v)], vk[static_cast<size_t>(3 * v + 1)], vk[static_cast<size_t>(3 * v + 2)]};
-          Vec3d dir{};
-          const double d = lid ? scene.surface->top_distance(p, angle, 1.0, &dir) : scene.surface->distance(p, angle, 1.0, &dir);
-          if (d < nearest) nearest = d, away = dir;
-        }
-        if (!(nearest < 1.0)) break;
-        const double by = -options.grip_depth - nearest;
-        for (int d = 0; d < 3; ++d) grip.t[d] += by * away[d];
-      }
+      const detail::GripSearch search{&layer, scene.surface, lid, sampled.angle[static_cast<size_t>(k)], &own[static_cast<size_t>(k * width)], j0, options};
+      Result<RigidPose> found = search.best(compose(inverse(sampled.pose[static_cast<size_t>(k)]), detail::hand_pose(&own[static_cast<size_t>(k * width)], j0)));
+      if (!found) return found.status();
+      RigidPose grip = *found;
       if (lid) grip = compose(inverse(detail::lid_turn(sampled.angle[static_cast<size_t>(k)])), grip);
       const float* fingers = &own[static_cast<size_t>(k * width + 9)];
       auto gripped = [&](int64_t f, float* out) {

@@ -1,8 +1,10 @@
 // text2hoi/mesh_io.hpp — reading object meshes: Wavefront OBJ, PLY (ASCII and binary,
-// either byte order) and binary glTF (GLB).
+// either byte order) and binary glTF (GLB); and a simplified copy of a large mesh for
+// display.
 //
 //   t2h::Result<t2h::TriangleMesh> mesh = t2h::load_mesh("mug.obj");   // by extension
 //   t2h::Result<t2h::TriangleMesh> m2 = t2h::parse_obj(text);          // from memory
+//   t2h::Result<t2h::TriangleMesh> shown = t2h::simplify_mesh(*mesh, 200000);
 //
 // GLB: every triangle primitive (modes triangles, strip, fan) of the meshes of the default
 // scene (all root nodes when the file has no scene), positions placed by the node
@@ -11,23 +13,39 @@
 // or data: URIs; no sparse accessors). Positions are FLOAT VEC3; indices unsigned
 // byte / short / int.
 //
-// Polygons are triangulated as fans; OBJ's negative (relative) indices, v/vt/vn forms
-// and PLY's extra properties are understood; normals and texture coordinates are
-// ignored (the stages use positions only). Numbers are the file's own (the mesh records
-// its format, whose up axis placement.hpp reads, and the pipeline places it). Every index is checked; NaN/Inf coordinates, indices out of range,
-// empty meshes, files over `max_mesh_bytes` (512 MiB) and meshes over `max_mesh_vertices`
-// (16 Mi) are errors naming the line or element. Degenerate triangles are kept (sampling
-// skips triangles of zero area); non-manifold, open or self-intersecting meshes are accepted
-// (the stages sample the surface and never need a closed one).
+// Polygons are triangulated as fans; OBJ's negative (relative) indices, v/vt/vn forms,
+// comments after a statement and line continuations (a '\' ending a line joins the next
+// one to it) are understood, as are PLY's extra properties and its triangle strips
+// (element "tristrips", a vertex_indices list per strip, -1 starting a new strip; every
+// other triangle turned to keep the winding, the degenerate ones that join strips
+// dropped); normals and texture coordinates are ignored (the stages use positions only).
+// A UTF-8 byte-order mark at the start of an OBJ, a PLY or a GLB's JSON chunk is skipped;
+// UTF-16 text is refused. Numbers are the file's own (the mesh records its format, whose
+// up axis placement.hpp reads, and the pipeline places it). Every index is checked;
+// NaN/Inf coordinates, indices out of range (named as written in the file), empty meshes,
+// files over `max_mesh_bytes` (512 MiB) and meshes over `max_mesh_vertices` (16 Mi) or
+// `max_mesh_triangles` (32 Mi) are errors naming the line or element. Degenerate
+// triangles are kept (sampling skips triangles of zero area); non-manifold, open or
+// self-intersecting meshes are accepted (the stages sample the surface and never need a
+// closed one).
+//
+// Memory: load_mesh reads OBJ and PLY files in blocks of 1 MiB and sizes the mesh's arrays
+// before filling them (an OBJ is read twice: once to count), so the peak is the mesh
+// itself, 12 bytes a vertex and 12 a triangle (13 a vertex with top-part labels); a GLB is
+// mapped whole (its BIN chunk is read in place).
 #pragma once
 
+#include <algorithm>
+#include <array>
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "detail/file_io.hpp"
@@ -51,9 +69,11 @@ struct TriangleMesh {
   size_t triangle_count() const { return triangles.size() / 3; }
 };
 
-// Largest mesh file accepted (a documented limit, so hostile input cannot exhaust memory).
+// Largest mesh file accepted and largest mesh (documented limits, so hostile input cannot
+// exhaust memory).
 constexpr size_t max_mesh_bytes = size_t(512) << 20;
 constexpr size_t max_mesh_vertices = size_t(16) << 20;
+constexpr size_t max_mesh_triangles = size_t(32) << 20;
 
 Result<TriangleMesh> parse_obj(const char* data, size_t size);
 Result<TriangleMesh> parse_ply(const uint8_t* data, size_t size);
@@ -62,6 +82,13 @@ Result<TriangleMesh> parse_glb(const uint8_t* data, size_t size);
 Result<TriangleMesh> load_mesh(const std::string& path);
 // Checks what every consumer needs: vertices, triangles, finite coordinates, indices in range.
 Status validate_mesh(const TriangleMesh& mesh);
+// A copy of `mesh` with at most `max_triangles` triangles, for showing it (the GLB of a
+// generation): the vertices of each cell of a uniform grid merge into their mean, triangles
+// that collapse or repeat go (vertex clustering), with the finest grid that keeps the count
+// (cells along the longest side: a power-of-two search); top-part vertices never merge with
+// others, so the labels stay. The mesh as it is when it has no more triangles than that.
+// O(V + F) per grid tried, 20 of them; about 20 bytes a vertex besides the copy.
+Result<TriangleMesh> simplify_mesh(const TriangleMesh& mesh, size_t max_triangles);
 
 // ----------------------------------------------------------------------------------
 // Implementation
@@ -84,31 +111,135 @@ inline bool parse_float_token(const char* begin, const char* end, double& out) {
   return stop == buf + (end - begin);
 }
 
+// A whole token of an optional sign and decimal digits, of any length.
+inline bool is_integer_token(const char* begin, const char* end) {
+  if (begin < end && (*begin == '-' || *begin == '+')) ++begin;
+  if (begin == end) return false;
+  for (; begin < end; ++begin)
+    if (*begin < '0' || *begin > '9') return false;
+  return true;
+}
+
+// Parses an integer token fully; false when it is not one or does not fit in 64 bits.
 inline bool parse_int_token(const char* begin, const char* end, long long& out) {
-  if (begin == end || end - begin > 24) return false;
+  if (!is_integer_token(begin, end) || end - begin > 24) return false;
   char buf[25];
   std::memcpy(buf, begin, size_t(end - begin));
   buf[end - begin] = 0;
-  char* stop = nullptr;
-  out = std::strtoll(buf, &stop, 10);
-  return stop == buf + (end - begin);
+  errno = 0;
+  out = std::strtoll(buf, nullptr, 10);
+  return errno != ERANGE;
 }
 
-// Whitespace-separated tokens of one line.
-inline std::vector<std::pair<const char*, const char*>> split_tokens(const char* p, const char* end) {
-  std::vector<std::pair<const char*, const char*>> tokens;
+using Tokens = std::vector<std::pair<const char*, const char*>>;
+
+inline bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\r'; }
+
+// The whitespace-separated tokens of one line, into `tokens` (reused: no allocation per line).
+inline void split_tokens(const char* p, const char* end, Tokens& tokens) {
+  tokens.clear();
   while (p < end) {
-    while (p < end && (*p == ' ' || *p == '\t' || *p == '\r')) ++p;
+    while (p < end && is_blank(*p)) ++p;
     const char* start = p;
-    while (p < end && *p != ' ' && *p != '\t' && *p != '\r') ++p;
+    while (p < end && !is_blank(*p)) ++p;
     if (p > start) tokens.emplace_back(start, p);
   }
-  return tokens;
+}
+
+inline std::string token_text(const std::pair<const char*, const char*>& t) { return std::string(t.first, t.second); }
+
+// Past a UTF-8 byte-order mark at `data`; an error for UTF-16 text, which no parser reads.
+inline Status skip_byte_order_mark(const uint8_t* data, size_t size, size_t& skipped, const char* format) {
+  skipped = size >= 3 && data[0] == 0xEF && data[1] == 0xBB && data[2] == 0xBF ? 3 : 0;
+  if (size >= 2 && ((data[0] == 0xFF && data[1] == 0xFE) || (data[0] == 0xFE && data[1] == 0xFF)))
+    return mesh_error(format, "the file is UTF-16 text (it starts with a UTF-16 byte-order mark): save it as UTF-8 or ASCII");
+  return ok_status();
 }
 
 inline void add_fan(std::vector<uint32_t>& triangles, const std::vector<uint32_t>& polygon) {
   for (size_t k = 1; k + 1 < polygon.size(); ++k) triangles.insert(triangles.end(), {polygon[0], polygon[k], polygon[k + 1]});
 }
+
+// A triangle strip: every other triangle turned, to keep the winding; `skip_degenerate`
+// drops those with a repeated vertex (the joints between the strips of one list).
+inline void add_strip(std::vector<uint32_t>& triangles, const std::vector<uint32_t>& strip, bool skip_degenerate) {
+  for (size_t i = 0; i + 2 < strip.size(); ++i) {
+    const uint32_t a = strip[i + (i % 2)], b = strip[i + 1 - (i % 2)], c = strip[i + 2];
+    if (!skip_degenerate || (a != b && b != c && a != c)) triangles.insert(triangles.end(), {a, b, c});
+  }
+}
+
+// The bytes of a mesh in order, from memory or from a file read in blocks: the parsers see
+// the window [data(), data() + available()), which fill(n) grows to at least n bytes (fewer
+// only at the end of the input) and consume() moves past. Pointers into the window stay
+// valid until the next fill.
+class ByteStream {
+ public:
+  static constexpr size_t block = size_t(1) << 20;
+
+  ByteStream(const uint8_t* data, size_t size) : begin_(data), p_(data), end_(data + size), size_(size) {}
+  explicit ByteStream(InputFile& file) : file_(&file), size_(file.size()) {}
+
+  const uint8_t* data() const { return p_; }
+  size_t available() const { return size_t(end_ - p_); }
+  size_t remaining() const { return size_ > offset_ ? size_ - offset_ : 0; }  // by the size when opened
+  void consume(size_t n) { p_ += n, offset_ += n; }
+  // False when a read failed (status() says why).
+  bool fill(size_t n) {
+    if (available() >= n || !file_ || !status_) return status_.ok();
+    const size_t keep = available();
+    if (buffer_.size() < std::max(n, block)) {
+      std::vector<uint8_t> bigger(std::max(n, block));
+      if (keep) std::memcpy(bigger.data(), p_, keep);
+      buffer_.swap(bigger);
+    } else if (keep) {
+      std::memmove(buffer_.data(), p_, keep);
+    }
+    p_ = buffer_.data(), end_ = p_ + keep;
+    while (available() < n) {
+      Result<size_t> got = file_->read(const_cast<uint8_t*>(end_), size_t(buffer_.data() + buffer_.size() - end_));
+      if (!got) return status_ = got.status(), false;
+      if (*got == 0) break;
+      end_ += *got;
+    }
+    return true;
+  }
+  // The next line without its '\n' (valid until the next call); false at the end.
+  bool next_line(const char*& begin, const char*& end) {
+    const void* nl = nullptr;
+    for (size_t searched = 0;;) {
+      if (available() > searched && (nl = std::memchr(p_ + searched, '\n', available() - searched))) break;
+      searched = available();
+      if (!fill(std::max(searched + block, 2 * searched))) return false;  // a read error (a long line: doubling)
+      if (available() == searched) break;         // the end: a last line without '\n'
+    }
+    if (!nl && available() == 0) return false;
+    begin = reinterpret_cast<const char*>(p_);
+    end = nl ? static_cast<const char*>(nl) : begin + available();
+    consume(size_t(end - begin) + (nl ? 1 : 0));
+    return true;
+  }
+  Status rewind() {
+    if (file_) {
+      if (Status s = file_->rewind(); !s) return s;
+      p_ = end_ = buffer_.data();
+    } else {
+      p_ = begin_;
+    }
+    offset_ = 0;
+    return ok_status();
+  }
+  const Status& status() const { return status_; }
+
+ private:
+  InputFile* file_ = nullptr;
+  std::vector<uint8_t> buffer_;
+  const uint8_t* begin_ = nullptr;  // memory: the whole input
+  const uint8_t* p_ = nullptr;
+  const uint8_t* end_ = nullptr;
+  size_t size_ = 0, offset_ = 0;
+  Status status_;
+};
 
 }  // namespace detail
 
@@ -118,6 +249,9 @@ inline Status validate_mesh(const TriangleMesh& mesh) {
     return Status(StatusCode::invalid_argument, "mesh has " + std::to_string(mesh.vertex_count()) + " vertices, more than the limit of " +
                                                     std::to_string(max_mesh_vertices));
   if (mesh.triangles.empty() || mesh.triangles.size() % 3) return Status(StatusCode::invalid_argument, "mesh has no triangles");
+  if (mesh.triangle_count() > max_mesh_triangles)
+    return Status(StatusCode::invalid_argument, "mesh has " + std::to_string(mesh.triangle_count()) + " triangles, more than the limit of " +
+                                                    std::to_string(max_mesh_triangles));
   if (!mesh.vertex_top.empty() && mesh.vertex_top.size() != mesh.vertex_count())
     return Status(StatusCode::invalid_argument, "mesh has " + std::to_string(mesh.vertex_top.size()) + " top-part labels for " +
                                                     std::to_string(mesh.vertex_count()) + " vertices");
@@ -131,66 +265,159 @@ inline Status validate_mesh(const TriangleMesh& mesh) {
   return ok_status();
 }
 
-inline Result<TriangleMesh> parse_obj(const char* data, size_t size) {
-  if (size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "OBJ is larger than the 512 MiB limit");
+namespace detail {
+
+// Calls f(tokens, line) for every statement of an OBJ: a line, or lines joined by a '\' at
+// the end of all but the last (`line` is the first's number); stops at the first failure.
+template <class F>
+Status for_each_obj_statement(ByteStream& in, F&& f) {
+  Tokens tokens;
+  std::string joined;  // a statement over several lines
+  bool joining = false;
+  size_t line = 0, first = 0;
+  const char *b, *e;
+  while (in.next_line(b, e)) {
+    ++line;
+    const char* last = e;
+    while (last > b && is_blank(last[-1])) --last;
+    const bool continues = last > b && last[-1] == '\\';
+    if (!joining) first = line, joined.clear();
+    if (continues || joining) {
+      joined.append(b, continues ? last - 1 : e).push_back(' ');
+      joining = continues;
+      if (joining) continue;
+      split_tokens(joined.data(), joined.data() + joined.size(), tokens);
+    } else {
+      split_tokens(b, e, tokens);
+    }
+    if (Status s = f(tokens, first); !s) return s;
+  }
+  if (!in.status()) return in.status();
+  if (!joining) return ok_status();
+  split_tokens(joined.data(), joined.data() + joined.size(), tokens);  // a '\' on the last line
+  return f(tokens, first);
+}
+
+// The statement's tokens before a comment.
+inline size_t obj_statement_size(const Tokens& tokens) {
+  size_t n = 0;
+  while (n < tokens.size() && *tokens[n].first != '#') ++n;
+  return n;
+}
+
+inline Result<TriangleMesh> parse_obj_stream(ByteStream& in) {
+  size_t bom = 0;
+  if (!in.fill(3)) return in.status();
+  if (Status s = skip_byte_order_mark(in.data(), in.available(), bom, "OBJ"); !s) return s;
+  in.consume(bom);
+  // First pass: the sizes, so the arrays are allocated once.
+  size_t vertices = 0, triangles = 0;
+  Status counted = for_each_obj_statement(in, [&](const Tokens& t, size_t) {
+    const size_t n = obj_statement_size(t);
+    if (n == 0 || t[0].second - t[0].first != 1) return ok_status();
+    if (*t[0].first == 'v') ++vertices;
+    if (*t[0].first == 'f' && n >= 4) triangles += n - 3;
+    return ok_status();
+  });
+  if (!counted) return counted;
+  if (vertices > max_mesh_vertices) return Status(StatusCode::invalid_argument, "OBJ has " + std::to_string(vertices) +
+                                                                                    " vertices, more than the limit of " +
+                                                                                    std::to_string(max_mesh_vertices));
+  if (triangles > max_mesh_triangles) return Status(StatusCode::invalid_argument, "OBJ has " + std::to_string(triangles) +
+                                                                                      " triangles, more than the limit of " +
+                                                                                      std::to_string(max_mesh_triangles));
+  if (Status s = in.rewind(); !s) return s;
+  if (!in.fill(bom)) return in.status();
+  in.consume(bom);
+
   TriangleMesh mesh;
   mesh.format = MeshFormat::obj;
+  mesh.vertices.reserve(3 * vertices);
+  mesh.vertex_top.reserve(vertices);
+  mesh.triangles.reserve(3 * triangles);
   std::vector<uint32_t> polygon;
   bool in_top = false, has_top = false;
-  const char* p = data;
-  const char* end = data + size;
-  for (size_t line = 1; p < end; ++line) {
-    const char* eol = static_cast<const char*>(std::memchr(p, '\n', size_t(end - p)));
-    if (!eol) eol = end;
-    const auto tokens = detail::split_tokens(p, eol);
-    p = eol + 1;
-    if (tokens.empty() || *tokens[0].first == '#') continue;
-    const std::string kind(tokens[0].first, tokens[0].second);
-    const std::string where = "OBJ line " + std::to_string(line);
+  Status parsed = for_each_obj_statement(in, [&](const Tokens& tokens, size_t line) {
+    const size_t n = obj_statement_size(tokens);
+    if (n == 0) return ok_status();
+    const std::string kind = token_text(tokens[0]);
+    const auto where = [line] { return "OBJ line " + std::to_string(line); };
     if (kind == "g" || kind == "o") {
-      in_top = tokens.size() == 2 && std::string(tokens[1].first, tokens[1].second) == "top";
+      in_top = n == 2 && token_text(tokens[1]) == "top";
       has_top = has_top || in_top;
     } else if (kind == "v") {
-      if (tokens.size() < 4) return detail::mesh_error(where, "a vertex needs 3 coordinates");
+      if (n < 4) return mesh_error(where(), "a vertex needs 3 coordinates");
+      if (mesh.vertex_count() == vertices) return mesh_error(where(), "the file changed while it was read");
       mesh.vertex_top.push_back(in_top);
       for (int k = 1; k <= 3; ++k) {
         double x;
-        if (!detail::parse_float_token(tokens[k].first, tokens[k].second, x) || !std::isfinite(x) || std::fabs(x) > 3.4e38)
-          return detail::mesh_error(where, "bad vertex coordinate '" + std::string(tokens[k].first, tokens[k].second) + "'");
+        if (!parse_float_token(tokens[k].first, tokens[k].second, x) || !std::isfinite(x) || std::fabs(x) > 3.4e38)
+          return mesh_error(where(), "bad vertex coordinate '" + token_text(tokens[k]) + "'");
         mesh.vertices.push_back(static_cast<float>(x));
       }
-      if (mesh.vertex_count() > max_mesh_vertices) return detail::mesh_error(where, "too many vertices");
     } else if (kind == "f") {
-      if (tokens.size() < 4) return detail::mesh_error(where, "a face needs at least 3 vertices");
+      if (n < 4) return mesh_error(where(), "a face needs at least 3 vertices");
+      if (mesh.triangle_count() + n - 3 > triangles) return mesh_error(where(), "the file changed while it was read");
       polygon.clear();
       const long long count = static_cast<long long>(mesh.vertex_count());
-      for (size_t k = 1; k < tokens.size(); ++k) {
+      for (size_t k = 1; k < n; ++k) {
         const char* slash = static_cast<const char*>(std::memchr(tokens[k].first, '/', size_t(tokens[k].second - tokens[k].first)));
-        long long index;
-        if (!detail::parse_int_token(tokens[k].first, slash ? slash : tokens[k].second, index) || index == 0)
-          return detail::mesh_error(where, "bad face index '" + std::string(tokens[k].first, tokens[k].second) + "'");
+        const char* stop = slash ? slash : tokens[k].second;
+        if (!is_integer_token(tokens[k].first, stop)) return mesh_error(where(), "bad face index '" + token_text(tokens[k]) + "'");
+        long long index = 0;
+        const bool fits = parse_int_token(tokens[k].first, stop, index);  // false: beyond 64 bits
+        if (fits && index == 0) return mesh_error(where(), "bad face index '" + token_text(tokens[k]) + "'");
         const long long zero_based = index > 0 ? index - 1 : count + index;  // negative = relative to the end
-        if (zero_based < 0 || zero_based >= count)
-          return detail::mesh_error(where, "face index " + std::to_string(index) + " is out of range (" + std::to_string(count) + " vertices so far)");
+        if (!fits || zero_based < 0 || zero_based >= count)
+          return mesh_error(where(), "face index '" + std::string(tokens[k].first, stop) + "' is out of range (" + std::to_string(count) +
+                                         " vertices so far)");
         polygon.push_back(static_cast<uint32_t>(zero_based));
       }
-      detail::add_fan(mesh.triangles, polygon);
+      add_fan(mesh.triangles, polygon);
     }
     // vt, vn, s, usemtl, mtllib, l, p: not needed for the object's shape.
-  }
-  if (!has_top) mesh.vertex_top.clear();
+    return ok_status();
+  });
+  if (!parsed) return parsed;
+  if (!has_top) mesh.vertex_top = std::vector<uint8_t>();
   if (Status s = validate_mesh(mesh); !s) return s.with_context("OBJ");
   return mesh;
+}
+
+}  // namespace detail
+
+inline Result<TriangleMesh> parse_obj(const char* data, size_t size) {
+  if (size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "OBJ is larger than the 512 MiB limit");
+  detail::ByteStream in(reinterpret_cast<const uint8_t*>(data), size);
+  return detail::parse_obj_stream(in);
 }
 
 namespace detail {
 
 enum class PlyFormat { ascii, binary_le, binary_be };
+enum class PlyType : uint8_t { none, int8, uint8, int16, uint16, int32, uint32, float32, float64 };
+
+inline PlyType ply_type(const std::string& t) {
+  if (t == "char" || t == "int8") return PlyType::int8;
+  if (t == "uchar" || t == "uint8") return PlyType::uint8;
+  if (t == "short" || t == "int16") return PlyType::int16;
+  if (t == "ushort" || t == "uint16") return PlyType::uint16;
+  if (t == "int" || t == "int32") return PlyType::int32;
+  if (t == "uint" || t == "uint32") return PlyType::uint32;
+  if (t == "float" || t == "float32") return PlyType::float32;
+  if (t == "double" || t == "float64") return PlyType::float64;
+  return PlyType::none;
+}
+
+inline size_t ply_type_size(PlyType t) {
+  static constexpr size_t sizes[] = {0, 1, 1, 2, 2, 4, 4, 4, 8};
+  return sizes[static_cast<int>(t)];
+}
 
 struct PlyProperty {
   std::string name;
-  std::string type;        // scalar type, or the item type of a list
-  std::string count_type;  // list count type; empty for scalars
+  PlyType type = PlyType::none;        // scalar type, or the item type of a list
+  PlyType count_type = PlyType::none;  // list count type; none for scalars
 };
 
 struct PlyElement {
@@ -199,97 +426,110 @@ struct PlyElement {
   std::vector<PlyProperty> properties;
 };
 
-inline int ply_type_size(const std::string& t) {
-  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
-  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
-  if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" || t == "float32") return 4;
-  if (t == "double" || t == "float64") return 8;
-  return 0;
-}
-
 // Reads PLY values from either an ASCII token stream or binary data.
 class PlyReader {
  public:
-  PlyReader(const uint8_t* p, const uint8_t* end, PlyFormat format) : p_(p), end_(end), format_(format) {}
+  PlyReader(ByteStream& in, PlyFormat format) : in_(in), format_(format) {}
 
-  bool read(const std::string& type, double& out) {
-    if (format_ == PlyFormat::ascii) {
-      while (p_ < end_ && std::isspace(*p_)) ++p_;
-      const uint8_t* start = p_;
-      while (p_ < end_ && !std::isspace(*p_)) ++p_;
-      return parse_float_token(reinterpret_cast<const char*>(start), reinterpret_cast<const char*>(p_), out);
-    }
-    const int size = ply_type_size(type);
-    if (size == 0 || end_ - p_ < size) return false;
+  bool read(PlyType type, double& out) {
+    if (format_ == PlyFormat::ascii) return read_token(out);
+    const size_t size = ply_type_size(type);
+    if (!in_.fill(size) || in_.available() < size) return false;
     uint8_t b[8];
-    for (int k = 0; k < size; ++k) b[k] = p_[format_ == PlyFormat::binary_le ? k : size - 1 - k];
-    p_ += size;
-    if (type == "char" || type == "int8") out = int8_t(b[0]);
-    else if (type == "uchar" || type == "uint8") out = b[0];
-    else if (type == "short" || type == "int16") out = int16_t(b[0] | b[1] << 8);
-    else if (type == "ushort" || type == "uint16") out = uint16_t(b[0] | b[1] << 8);
-    else if (type == "int" || type == "int32") out = int32_t(uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 | uint32_t(b[3]) << 24);
-    else if (type == "uint" || type == "uint32") out = uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 | uint32_t(b[3]) << 24;
-    else if (size == 4) {
-      float f;
-      std::memcpy(&f, b, 4);  // little-endian host (as the weight reader requires)
-      out = f;
-    } else {
-      std::memcpy(&out, b, 8);
+    for (size_t k = 0; k < size; ++k) b[k] = in_.data()[format_ == PlyFormat::binary_le ? k : size - 1 - k];
+    in_.consume(size);
+    const uint32_t u32 = size < 4 ? 0 : uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 | uint32_t(b[3]) << 24;
+    switch (type) {
+      case PlyType::int8: out = int8_t(b[0]); break;
+      case PlyType::uint8: out = b[0]; break;
+      case PlyType::int16: out = int16_t(b[0] | b[1] << 8); break;
+      case PlyType::uint16: out = uint16_t(b[0] | b[1] << 8); break;
+      case PlyType::int32: out = int32_t(u32); break;
+      case PlyType::uint32: out = u32; break;
+      case PlyType::float32: {
+        float f;
+        std::memcpy(&f, &u32, 4);
+        out = f;
+        break;
+      }
+      default: std::memcpy(&out, b, 8);  // little-endian host (as the weight reader requires)
     }
+    last_ = out;
     return true;
+  }
+  // The value read last, for messages: its token as written (ASCII), else its number.
+  std::string last() const {
+    if (format_ == PlyFormat::ascii) return std::string(token_, token_size_);
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", last_);
+    return buf;
   }
 
  private:
-  const uint8_t* p_;
-  const uint8_t* end_;
+  bool read_token(double& out) {
+    for (;;) {  // past whitespace, through as many blocks as it takes
+      if (!in_.fill(1) || in_.available() == 0) return false;
+      while (in_.available() && std::isspace(*in_.data())) in_.consume(1);
+      if (in_.available()) break;
+    }
+    if (!in_.fill(sizeof token_ + 1)) return false;
+    size_t n = 0;
+    while (n < in_.available() && !std::isspace(in_.data()[n])) ++n;
+    if (n > sizeof token_) return false;  // no number is that long
+    std::memcpy(token_, in_.data(), n);
+    token_size_ = n;
+    in_.consume(n);
+    return parse_float_token(token_, token_ + n, out);
+  }
+
+  ByteStream& in_;
   PlyFormat format_;
+  char token_[64] = {};
+  size_t token_size_ = 0;
+  double last_ = 0;
 };
 
-}  // namespace detail
-
-inline Result<TriangleMesh> parse_ply(const uint8_t* data, size_t size) {
-  using detail::mesh_error;
-  if (size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "PLY is larger than the 512 MiB limit");
-  const char* text = reinterpret_cast<const char*>(data);
-  if (size < 4 || std::strncmp(text, "ply", 3) != 0) return mesh_error("PLY", "missing 'ply' magic line");
+inline Result<TriangleMesh> parse_ply_stream(ByteStream& in) {
+  size_t bom = 0;
+  if (!in.fill(4)) return in.status();
+  if (Status s = skip_byte_order_mark(in.data(), in.available(), bom, "PLY"); !s) return s;
+  in.consume(bom);
+  if (!in.fill(3) || in.available() < 3 || std::memcmp(in.data(), "ply", 3) != 0) return mesh_error("PLY", "missing 'ply' magic line");
 
   // Header.
-  detail::PlyFormat format = detail::PlyFormat::ascii;
+  PlyFormat format = PlyFormat::ascii;
   bool have_format = false;
-  std::vector<detail::PlyElement> elements;
-  size_t pos = 0;
+  std::vector<PlyElement> elements;
+  Tokens tokens;
+  const char *b, *e;
   for (size_t line = 1;; ++line) {
-    const char* eol = static_cast<const char*>(std::memchr(text + pos, '\n', size - pos));
-    if (!eol) return mesh_error("PLY header", "ends before 'end_header'");
-    const auto tokens = detail::split_tokens(text + pos, eol);
-    pos = size_t(eol - text) + 1;
+    if (!in.next_line(b, e)) return in.status() ? mesh_error("PLY header", "ends before 'end_header'") : in.status();
+    split_tokens(b, e, tokens);
     if (tokens.empty()) continue;
-    const std::string kind(tokens[0].first, tokens[0].second);
-    auto tok = [&](size_t k) { return std::string(tokens[k].first, tokens[k].second); };
+    const std::string kind = token_text(tokens[0]);
+    auto tok = [&](size_t k) { return token_text(tokens[k]); };
     const std::string where = "PLY header line " + std::to_string(line);
     if (kind == "end_header") break;
     if (kind == "format") {
       if (tokens.size() < 2) return mesh_error(where, "format needs a value");
       const std::string f = tok(1);
-      if (f == "ascii") format = detail::PlyFormat::ascii;
-      else if (f == "binary_little_endian") format = detail::PlyFormat::binary_le;
-      else if (f == "binary_big_endian") format = detail::PlyFormat::binary_be;
+      if (f == "ascii") format = PlyFormat::ascii;
+      else if (f == "binary_little_endian") format = PlyFormat::binary_le;
+      else if (f == "binary_big_endian") format = PlyFormat::binary_be;
       else return mesh_error(where, "unknown format '" + f + "'");
       have_format = true;
     } else if (kind == "element") {
       long long count;
-      if (tokens.size() != 3 || !detail::parse_int_token(tokens[2].first, tokens[2].second, count) || count < 0 ||
-          size_t(count) > max_mesh_bytes)
+      if (tokens.size() != 3 || !parse_int_token(tokens[2].first, tokens[2].second, count) || count < 0 || size_t(count) > max_mesh_bytes)
         return mesh_error(where, "bad element declaration");
-      elements.push_back(detail::PlyElement{tok(1), size_t(count), {}});
+      elements.push_back(PlyElement{tok(1), size_t(count), {}});
     } else if (kind == "property") {
       if (elements.empty()) return mesh_error(where, "property before any element");
       if (tokens.size() == 5 && tok(1) == "list") {
-        if (!detail::ply_type_size(tok(2)) || !detail::ply_type_size(tok(3))) return mesh_error(where, "unknown list type");
-        elements.back().properties.push_back(detail::PlyProperty{tok(4), tok(3), tok(2)});
-      } else if (tokens.size() == 3 && detail::ply_type_size(tok(1))) {
-        elements.back().properties.push_back(detail::PlyProperty{tok(2), tok(1), ""});
+        if (ply_type(tok(2)) == PlyType::none || ply_type(tok(3)) == PlyType::none) return mesh_error(where, "unknown list type");
+        elements.back().properties.push_back(PlyProperty{tok(4), ply_type(tok(3)), ply_type(tok(2))});
+      } else if (tokens.size() == 3 && ply_type(tok(1)) != PlyType::none) {
+        elements.back().properties.push_back(PlyProperty{tok(2), ply_type(tok(1)), PlyType::none});
       } else {
         return mesh_error(where, "bad property declaration");
       }
@@ -301,60 +541,87 @@ inline Result<TriangleMesh> parse_ply(const uint8_t* data, size_t size) {
   // Body.
   TriangleMesh mesh;
   mesh.format = MeshFormat::ply;
-  detail::PlyReader in(data + pos, data + size, format);
+  PlyReader reader(in, format);
   std::vector<uint32_t> polygon;
-  for (const detail::PlyElement& e : elements) {
-    const bool is_vertex = e.name == "vertex", is_face = e.name == "face";
+  for (const PlyElement& el : elements) {
+    // Sized from the header, within what the rest of the file can hold (3 bytes a vertex
+    // at least, 4 a face).
+    if (el.name == "vertex") mesh.vertices.reserve(3 * std::min(el.count, in.remaining() / 3));
+    if (el.name == "face") mesh.triangles.reserve(mesh.triangles.size() + 3 * std::min(el.count, in.remaining() / 4));
+  }
+  const auto malformed = [&in](const std::string& where) { return in.status() ? mesh_error(where, "truncated or malformed") : in.status(); };
+  for (const PlyElement& el : elements) {
+    const bool is_vertex = el.name == "vertex", is_face = el.name == "face", is_strips = el.name == "tristrips";
     int xyz[3] = {-1, -1, -1};
-    int face_list = -1;
-    for (size_t k = 0; k < e.properties.size(); ++k) {
-      const std::string& n = e.properties[k].name;
+    int index_list = -1;
+    for (size_t k = 0; k < el.properties.size(); ++k) {
+      const std::string& n = el.properties[k].name;
       if (n == "x" || n == "y" || n == "z") xyz[n[0] - 'x'] = int(k);
-      if ((n == "vertex_indices" || n == "vertex_index") && !e.properties[k].count_type.empty()) face_list = int(k);
+      if ((n == "vertex_indices" || n == "vertex_index") && el.properties[k].count_type != PlyType::none) index_list = int(k);
     }
     if (is_vertex && (xyz[0] < 0 || xyz[1] < 0 || xyz[2] < 0)) return mesh_error("PLY", "vertex element lacks x, y or z");
-    if (is_face && face_list < 0) return mesh_error("PLY", "face element lacks a vertex_indices list");
-    if (is_vertex && e.count > max_mesh_vertices) return mesh_error("PLY", "too many vertices");
-    for (size_t i = 0; i < e.count; ++i) {
-      const std::string where = "PLY " + e.name + " " + std::to_string(i);
+    if ((is_face || is_strips) && index_list < 0) return mesh_error("PLY", el.name + " element lacks a vertex_indices list");
+    if (is_vertex && el.count > max_mesh_vertices) return mesh_error("PLY", "too many vertices");
+    for (size_t i = 0; i < el.count; ++i) {
+      const auto where = [&] { return "PLY " + el.name + " " + std::to_string(i); };
       double position[3] = {0, 0, 0};
-      for (size_t k = 0; k < e.properties.size(); ++k) {
-        const detail::PlyProperty& prop = e.properties[k];
+      for (size_t k = 0; k < el.properties.size(); ++k) {
+        const PlyProperty& prop = el.properties[k];
         double v;
-        if (prop.count_type.empty()) {
-          if (!in.read(prop.type, v)) return mesh_error(where, "truncated or malformed");
+        if (prop.count_type == PlyType::none) {
+          if (!reader.read(prop.type, v)) return malformed(where());
           for (int a = 0; a < 3; ++a)
             if (int(k) == xyz[a]) position[a] = v;
           continue;
         }
         double count;
-        // Written so that NaN fails too (a float-typed or "nan" count); found by fuzz_mesh.
-        if (!in.read(prop.count_type, count) || !(count >= 0 && count <= 1 << 16) || count != std::floor(count))
-          return mesh_error(where, "bad list length");
+        // Written so that NaN fails too (a float-typed or "nan" count; found by fuzz_mesh);
+        // every item takes a byte at least.
+        if (!reader.read(prop.count_type, count)) return malformed(where());
+        if (!(count >= 0 && count <= double(in.remaining())) || count != std::floor(count)) return mesh_error(where(), "bad list length");
+        const bool indices = int(k) == index_list;
         polygon.clear();
-        for (int c = 0; c < int(count); ++c) {
-          if (!in.read(prop.type, v)) return mesh_error(where, "truncated or malformed");
-          if (int(k) == face_list) {
-            if (v < 0 || v != std::floor(v) || v >= double(mesh.vertex_count()))
-              return mesh_error(where, "vertex index " + std::to_string(v) + " is out of range");
+        for (size_t c = 0; c < size_t(count); ++c) {
+          if (!reader.read(prop.type, v)) return malformed(where());
+          if (!indices) continue;
+          if (is_strips && v == -1) {  // a new strip
+            add_strip(mesh.triangles, polygon, true);
+            polygon.clear();
+          } else if (v < 0 || v != std::floor(v) || v >= double(mesh.vertex_count())) {
+            return mesh_error(where(), "vertex index " + reader.last() + " is out of range (" + std::to_string(mesh.vertex_count()) +
+                                           " vertices)");
+          } else {
             polygon.push_back(static_cast<uint32_t>(v));
           }
         }
-        if (int(k) == face_list) {
-          if (polygon.size() < 3) return mesh_error(where, "a face needs at least 3 vertices");
-          detail::add_fan(mesh.triangles, polygon);
+        if (!indices) continue;
+        if (is_strips) {
+          add_strip(mesh.triangles, polygon, true);
+        } else {
+          if (polygon.size() < 3) return mesh_error(where(), "a face needs at least 3 vertices");
+          add_fan(mesh.triangles, polygon);
         }
+        if (mesh.triangle_count() > max_mesh_triangles) return mesh_error(where(), "too many triangles");
       }
       if (is_vertex) {
         for (double c : position) {
-          if (!std::isfinite(c) || std::fabs(c) > 3.4e38) return mesh_error(where, "has a NaN or infinite coordinate");
+          if (!std::isfinite(c) || std::fabs(c) > 3.4e38) return mesh_error(where(), "has a NaN or infinite coordinate");
           mesh.vertices.push_back(static_cast<float>(c));
         }
       }
     }
   }
+  if (!in.status()) return in.status();
   if (Status s = validate_mesh(mesh); !s) return s.with_context("PLY");
   return mesh;
+}
+
+}  // namespace detail
+
+inline Result<TriangleMesh> parse_ply(const uint8_t* data, size_t size) {
+  if (size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "PLY is larger than the 512 MiB limit");
+  detail::ByteStream in(data, size);
+  return detail::parse_ply_stream(in);
 }
 
 namespace detail {
@@ -478,8 +745,25 @@ class GlbReader {
     return ok_status();
   }
 
-  // Accessor `a`'s elements as doubles (components per element in `width`).
-  Status accessor(size_t a, const char* type, bool indices, std::vector<double>& out) {
+  // An accessor's elements where they lie in the BIN chunk, read on access.
+  struct View {
+    const uint8_t* base = nullptr;
+    size_t count = 0, stride = 0, size = 0;  // elements, bytes between them, bytes of a component
+    bool indices = false;
+    double get(size_t i, size_t c) const {
+      const uint8_t* q = base + i * stride + c * size;
+      if (size == 1) return q[0];
+      if (size == 2) return double(uint32_t(q[0]) | uint32_t(q[1]) << 8);
+      const uint32_t bits = uint32_t(q[0]) | uint32_t(q[1]) << 8 | uint32_t(q[2]) << 16 | uint32_t(q[3]) << 24;
+      float f;
+      std::memcpy(&f, &bits, 4);
+      return indices ? double(bits) : double(f);
+    }
+  };
+
+  // Accessor `a`, checked: `type` ("VEC3" or "SCALAR"), FLOAT or an unsigned index type,
+  // inside its bufferView, inside the BIN chunk.
+  Status accessor(size_t a, const char* type, bool indices, View& out) {
     const JsonValue* list = root_.find("accessors");
     if (!list || !list->is_array() || a >= list->items.size()) return error("accessor " + std::to_string(a) + " does not exist");
     const JsonValue& acc = list->items[a];
@@ -509,23 +793,10 @@ class GlbReader {
     if (stride == 0) stride = element;
     if (stride < element || view_offset > bin_size_ || view_length > bin_size_ - view_offset)
       return error("bufferView " + std::to_string(view_index) + " lies outside the BIN chunk");
-    if (n > max_mesh_vertices * 3 || (n > 0 && (offset > view_length || (n - 1) > (view_length - offset) / stride ||
-                                                  (n - 1) * stride + element > view_length - offset)))
+    if (n > max_mesh_triangles * 3 || (n > 0 && (offset > view_length || (n - 1) > (view_length - offset) / stride ||
+                                                   (n - 1) * stride + element > view_length - offset)))
       return error(where + ": " + std::to_string(n) + " elements do not fit its bufferView");
-    const uint8_t* base = bin_ + view_offset + offset;
-    out.resize(n * width);
-    for (size_t i = 0; i < n; ++i)
-      for (size_t c = 0; c < width; ++c) {
-        const uint8_t* q = base + i * stride + c * size;
-        if (size == 1) out[i * width + c] = q[0];
-        if (size == 2) out[i * width + c] = double(uint32_t(q[0]) | uint32_t(q[1]) << 8);
-        if (size == 4) {
-          const uint32_t bits = uint32_t(q[0]) | uint32_t(q[1]) << 8 | uint32_t(q[2]) << 16 | uint32_t(q[3]) << 24;
-          float f;
-          std::memcpy(&f, &bits, 4);
-          out[i * width + c] = indices ? double(bits) : double(f);
-        }
-      }
+    out = View{bin_ + view_offset + offset, n, stride, size, indices};
     return ok_status();
   }
 
@@ -537,35 +808,39 @@ class GlbReader {
     const JsonValue* position = attributes ? attributes->find("POSITION") : nullptr;
     size_t pa = 0;
     if (!position || !index(*position, uint64_t(1) << 32, pa)) return error("no POSITION attribute");
-    std::vector<double> positions, ids;
+    View positions, ids;
     if (Status s = accessor(pa, "VEC3", false, positions); !s) return s;
-    const size_t vertices = positions.size() / 3, first = mesh.vertex_count();
+    const size_t vertices = positions.count, first = mesh.vertex_count();
     if (first + vertices > max_mesh_vertices) return error("more than " + std::to_string(max_mesh_vertices) + " vertices");
-    if (const JsonValue* ind = prim.find("indices")) {
+    const bool indexed = prim.find("indices") != nullptr;
+    if (indexed) {
       size_t ia = 0;
-      if (!index(*ind, uint64_t(1) << 32, ia)) return error("bad 'indices'");
+      if (!index(*prim.find("indices"), uint64_t(1) << 32, ia)) return error("bad 'indices'");
       if (Status s = accessor(ia, "SCALAR", true, ids); !s) return s;
-    } else {
-      for (size_t i = 0; i < vertices; ++i) ids.push_back(double(i));
     }
-    for (double id : ids)
-      if (id >= double(vertices)) return error("vertex index " + std::to_string(static_cast<uint64_t>(id)) + " is out of range");
+    const size_t n = indexed ? ids.count : vertices;
+    const auto id = [&](size_t i) { return indexed ? size_t(ids.get(i, 0)) : i; };
+    for (size_t i = 0; indexed && i < n; ++i)
+      if (id(i) >= vertices) return error("vertex index " + std::to_string(id(i)) + " is out of range");
+    const size_t triangles = mode == 4 ? n / 3 : n < 3 ? 0 : n - 2;
+    if (mesh.triangle_count() + triangles > max_mesh_triangles) return error("more than " + std::to_string(max_mesh_triangles) + " triangles");
+    mesh.vertices.reserve(mesh.vertices.size() + 3 * vertices);
     for (size_t v = 0; v < vertices; ++v)
       for (int r = 0; r < 3; ++r) {
-        const double* p = &positions[3 * v];
-        const double x = world[r] * p[0] + world[4 + r] * p[1] + world[8 + r] * p[2] + world[12 + r];
+        const double x = world[r] * positions.get(v, 0) + world[4 + r] * positions.get(v, 1) + world[8 + r] * positions.get(v, 2) + world[12 + r];
         if (!std::isfinite(x) || std::fabs(x) > 3.4e38) return error("a NaN or infinite position");
         mesh.vertices.push_back(static_cast<float>(x));
       }
-    auto add = [&](double a, double b, double c) {
-      for (double i : {a, b, c}) mesh.triangles.push_back(static_cast<uint32_t>(first + size_t(i)));
+    mesh.triangles.reserve(mesh.triangles.size() + 3 * triangles);
+    auto add = [&](size_t a, size_t b, size_t c) {
+      for (size_t i : {a, b, c}) mesh.triangles.push_back(static_cast<uint32_t>(first + id(i)));
     };
     if (mode == 4) {
-      for (size_t i = 0; i + 2 < ids.size(); i += 3) add(ids[i], ids[i + 1], ids[i + 2]);
+      for (size_t i = 0; i + 2 < n; i += 3) add(i, i + 1, i + 2);
     } else if (mode == 5) {  // strip: every other triangle reversed, to keep the winding
-      for (size_t i = 0; i + 2 < ids.size(); ++i) i % 2 ? add(ids[i + 1], ids[i], ids[i + 2]) : add(ids[i], ids[i + 1], ids[i + 2]);
+      for (size_t i = 0; i + 2 < n; ++i) i % 2 ? add(i + 1, i, i + 2) : add(i, i + 1, i + 2);
     } else {  // fan
-      for (size_t i = 1; i + 1 < ids.size(); ++i) add(ids[0], ids[i], ids[i + 1]);
+      for (size_t i = 1; i + 1 < n; ++i) add(0, i, i + 1);
     }
     return ok_status();
   }
@@ -598,7 +873,9 @@ inline Result<TriangleMesh> parse_glb(const uint8_t* data, size_t size) {
     if (type == 0x004E4942u && !bin) bin = data + at + 8, bin_size = chunk;
     at += 8 + chunk;
   }
-  Result<detail::JsonValue> root = detail::parse_json(reinterpret_cast<const char*>(json), json_size);
+  size_t bom = 0;  // not allowed by glTF, but some writers put one
+  if (Status s = detail::skip_byte_order_mark(json, json_size, bom, "GLB JSON chunk"); !s) return s;
+  Result<detail::JsonValue> root = detail::parse_json(reinterpret_cast<const char*>(json + bom), json_size - bom);
   if (!root) return root.status().with_context("GLB");
   if (!root->is_object()) return error("the JSON chunk is not an object");
   TriangleMesh mesh;
@@ -613,14 +890,110 @@ inline Result<TriangleMesh> load_mesh(const std::string& path) {
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (ext != ".obj" && ext != ".ply" && ext != ".glb")
     return Status(StatusCode::invalid_argument, "'" + path + "': unsupported mesh format (use .obj, .ply or .glb)");
-  Result<detail::Bytes> bytes = detail::read_file_bytes(path);
-  if (!bytes) return bytes.status();
-  if (bytes->size > max_mesh_bytes) return Status(StatusCode::invalid_argument, "'" + path + "' is larger than the 512 MiB mesh limit");
-  Result<TriangleMesh> mesh = ext == ".obj"   ? parse_obj(reinterpret_cast<const char*>(bytes->data), bytes->size)
-                              : ext == ".ply" ? parse_ply(bytes->data, bytes->size)
-                                              : parse_glb(bytes->data, bytes->size);
+  Result<detail::InputFile> file = detail::InputFile::open(path);
+  if (!file) return file.status();
+  if (file->size() > max_mesh_bytes) return Status(StatusCode::invalid_argument, "'" + path + "' is larger than the 512 MiB mesh limit");
+  if (file->size() == 0) return Status(StatusCode::format_error, "'" + path + "' is empty");
+  const auto parse = [&]() -> Result<TriangleMesh> {
+    if (ext != ".glb") {  // streamed
+      detail::ByteStream in(*file);
+      return ext == ".obj" ? detail::parse_obj_stream(in) : detail::parse_ply_stream(in);
+    }
+    Result<detail::Bytes> bytes = file->map();  // read in place: the JSON chunk points anywhere into the BIN chunk
+    if (!bytes) return bytes.status();
+    return parse_glb(bytes->data, bytes->size);
+  };
+  Result<TriangleMesh> mesh = parse();
   if (!mesh) return mesh.status().with_context("'" + path + "'");
   return mesh;
+}
+
+namespace detail {
+
+// The cell of each vertex of `mesh` in a grid of `cells` cells along the longest side of
+// the box [lo, lo + side], packed with its top-part label: 20 bits an axis, 1 bit the label.
+inline void cluster_keys(const TriangleMesh& mesh, const std::array<double, 3>& lo, double side, uint32_t cells, std::vector<uint64_t>& keys) {
+  const double scale = side > 0 ? cells / side : 0;
+  keys.resize(mesh.vertex_count());
+  for (size_t v = 0; v < keys.size(); ++v) {
+    uint64_t key = mesh.vertex_top.empty() ? 0 : mesh.vertex_top[v] != 0;
+    for (int d = 0; d < 3; ++d) {
+      const double cell = std::floor((mesh.vertices[3 * v + size_t(d)] - lo[size_t(d)]) * scale);
+      key = key << 20 | uint64_t(std::min<double>(std::max(cell, 0.0), cells - 1));
+    }
+    keys[v] = key;
+  }
+}
+
+// Triangles whose three vertices lie in three different cells (an upper bound of what the
+// clustering keeps: some of them repeat).
+inline size_t surviving_triangles(const TriangleMesh& mesh, const std::vector<uint64_t>& keys) {
+  size_t n = 0;
+  for (size_t t = 0; t < mesh.triangles.size(); t += 3) {
+    const uint64_t a = keys[mesh.triangles[t]], b = keys[mesh.triangles[t + 1]], c = keys[mesh.triangles[t + 2]];
+    n += a != b && b != c && a != c;
+  }
+  return n;
+}
+
+}  // namespace detail
+
+inline Result<TriangleMesh> simplify_mesh(const TriangleMesh& mesh, size_t max_triangles) {
+  if (Status s = validate_mesh(mesh); !s) return s.with_context("simplifying the mesh");
+  if (mesh.triangle_count() <= max_triangles) return mesh;
+  std::array<double, 3> lo{HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi{-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) lo[i % 3] = std::min<double>(lo[i % 3], mesh.vertices[i]), hi[i % 3] = std::max<double>(hi[i % 3], mesh.vertices[i]);
+  const double side = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+  // The finest grid that keeps few enough triangles: 1 cell keeps none, 2^20 separates
+  // every vertex of a float mesh that still has too many.
+  std::vector<uint64_t> keys;
+  uint32_t fits = 1, too_fine = uint32_t(1) << 20;
+  while (too_fine - fits > 1) {
+    const uint32_t cells = fits + (too_fine - fits) / 2;
+    detail::cluster_keys(mesh, lo, side, cells, keys);
+    if (detail::surviving_triangles(mesh, keys) <= max_triangles)
+      fits = cells;
+    else
+      too_fine = cells;
+  }
+  detail::cluster_keys(mesh, lo, side, fits, keys);
+
+  // Clusters in key order; each vertex's cluster, each cluster's mean.
+  std::vector<uint64_t> unique = keys;
+  std::sort(unique.begin(), unique.end());
+  unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
+  TriangleMesh out;
+  out.format = mesh.format;
+  std::vector<double> sum(3 * unique.size(), 0.0);
+  std::vector<uint32_t> count(unique.size(), 0), cluster(keys.size());
+  if (!mesh.vertex_top.empty()) out.vertex_top.resize(unique.size());
+  for (size_t v = 0; v < keys.size(); ++v) {
+    const auto c = static_cast<uint32_t>(std::lower_bound(unique.begin(), unique.end(), keys[v]) - unique.begin());
+    cluster[v] = c;
+    for (int d = 0; d < 3; ++d) sum[3 * c + size_t(d)] += mesh.vertices[3 * v + size_t(d)];
+    ++count[c];
+    if (!mesh.vertex_top.empty()) out.vertex_top[c] = mesh.vertex_top[v];
+  }
+  out.vertices.resize(sum.size());
+  for (size_t i = 0; i < sum.size(); ++i) out.vertices[i] = static_cast<float>(sum[i] / count[i / 3]);
+
+  // Triangles between three clusters, each once per winding (rotated to start at its least).
+  std::vector<std::array<uint32_t, 3>> kept;
+  for (size_t t = 0; t < mesh.triangles.size(); t += 3) {
+    std::array<uint32_t, 3> c{cluster[mesh.triangles[t]], cluster[mesh.triangles[t + 1]], cluster[mesh.triangles[t + 2]]};
+    if (c[0] == c[1] || c[1] == c[2] || c[0] == c[2]) continue;
+    std::rotate(c.begin(), std::min_element(c.begin(), c.end()), c.end());
+    kept.push_back(c);
+  }
+  std::sort(kept.begin(), kept.end());
+  kept.erase(std::unique(kept.begin(), kept.end()), kept.end());
+  if (kept.empty())
+    return Status(StatusCode::invalid_argument, "simplifying the mesh: a grid coarse enough for at most " + std::to_string(max_triangles) +
+                                                    " triangles leaves none: allow more");
+  out.triangles.reserve(3 * kept.size());
+  for (const auto& c : kept) out.triangles.insert(out.triangles.end(), c.begin(), c.end());
+  // Clusters no kept triangle uses stay as vertices: harmless, and the exports only draw triangles.
+  return out;
 }
 
 }  // namespace t2h

@@ -11,8 +11,10 @@
 //   // g->right.vertices: [frames, V, 3] metres; g->object_params: [frames, 9 | 10]; ...
 //
 // The data path (release demo order; each arrow one stage header):
-//   text → tokenizer.hpp (22 tokens, zero padded to 77) → clip.hpp c_text
-//   c_text → lookup.hpp hand type (unless given) and object name (unless given)
+//   text → tokenizer.hpp (22 tokens, zero padded to 77; an empty text is refused, the words
+//            past the context and a text of no known word are notices) → clip.hpp c_text
+//   c_text → lookup.hpp hand type (unless given or named by the words: verb.hpp, not the
+//            release's) and object name (unless given)
 //   c_text → cvae.hpp length L (unless given; at least 1 frame, where the release would
 //            fail with NaN on 0)
 //   a caller's mesh → placement.hpp (not the release's: upright, graspable size, on the
@@ -94,6 +96,10 @@ struct GenerateOptions {
   ObjectInput object;
   uint64_t seed = 0;
   std::optional<HandType> hand;  // overrides the text lookup
+  // The hand type from the prompt's words where they name it (verb.hpp hand_type_of: "left
+  // hand", "both hands", a pass …), else the release's CLIP lookup; false: the lookup alone,
+  // as the release (whose output this and settle = false give).
+  bool hand_from_words = true;
   int64_t frames = 0;            // 0 = the length CVAE's; else 1 … max_frames
   bool refine = true;            // run the refiner on the sampler's hands
   // Hold and settle (hold.hpp, verb.hpp, settle.hpp): the object moves only in a gripping
@@ -188,7 +194,7 @@ class Pipeline {
   const Refiner& refiner() const { return refiner_; }
 
  private:
-  Result<std::vector<float>> encode_text(const std::string& text) const;
+  Result<std::vector<float>> encode_text(const std::string& text, TokenizeReport* report) const;
   Status hold_and_settle(Generation& g, const TriangleMesh& mesh, const uint8_t* vertex_top, const std::vector<uint8_t>& point_top,
                          const Rng& rng) const;
   static Result<CatalogueObject> read_catalogue_object(const WeightFile& file, const std::string& name);
@@ -363,8 +369,8 @@ inline Result<Pipeline::ObjectGeometry> Pipeline::object_geometry(const ObjectIn
   return ObjectGeometry{&(*found)->mesh, (*found)->vertex_top.empty() ? nullptr : (*found)->vertex_top.data()};
 }
 
-inline Result<std::vector<float>> Pipeline::encode_text(const std::string& text) const {
-  Result<std::vector<int32_t>> ids = tokenizer_.tokenize(text, clip_.token_context(), clip_.context_length());
+inline Result<std::vector<float>> Pipeline::encode_text(const std::string& text, TokenizeReport* report) const {
+  Result<std::vector<int32_t>> ids = tokenizer_.tokenize(text, clip_.token_context(), clip_.context_length(), report);
   if (!ids) return ids.status().with_context("text");
   return clip_.encode(*ids);
 }
@@ -386,12 +392,22 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   const Rng rng(options.seed);
 
   // Text: feature, hand type, object name, length.
-  Result<std::vector<float>> text = encode_text(options.text);
+  if (Tokenizer::blank(options.text))
+    return Status(StatusCode::invalid_argument, "text: the prompt is empty: say what the hands do, e.g. \"Pick up the mug with your right hand.\"");
+  TokenizeReport read;
+  Result<std::vector<float>> text = encode_text(options.text, &read);
   if (!text) return text.status();
+  if (!read.dropped.empty())
+    g.notices.push_back("the model reads " + std::to_string(clip_.token_context() - 2) + " tokens of text (its context of " +
+                        std::to_string(clip_.token_context()) + " with the start and end tokens), so \"" + read.dropped + "\" was left out");
+  if (read.known_words == 0)
+    g.notices.push_back("the text has no word the model's vocabulary knows (only emoji, symbols, digits or control characters): "
+                        "what it asks for cannot be read from it, so the hand type, the object and the motion are the model's guesses");
   const auto text_size = static_cast<int64_t>(text->size());
   g.text_feature = Tensor(Shape{text_size}, text->data());
   const float* c_text = g.text_feature.data();
-  g.hand_type = options.hand ? *options.hand : hand_lookup_.choose(c_text);
+  const std::optional<HandType> named = options.hand_from_words ? hand_type_of(options.text) : std::nullopt;
+  g.hand_type = options.hand ? *options.hand : named ? *named : hand_lookup_.choose(c_text);
   g.object_name = options.object.name;
   if (g.object_name.empty() && !options.object.mesh) {
     if (!object_lookup_) return Status(StatusCode::invalid_argument, "the weight file has no object catalogue: pass the object's mesh");

@@ -205,12 +205,20 @@ inline Mat3 axis_rotation(const Vec3d& axis, double angle) {
 
 }  // namespace detail
 
+// Memory, per triangle of a closed mesh (about half as many vertices): 66 bytes (float
+// vertices 6, triangles 12, vertex pseudo-normals 12, edge rings 12, tree 24), 80 while it
+// is built. Face and edge pseudo-normals are computed when a distance needs them, from the
+// same numbers in the same order as if they had been stored.
 struct ObjectSurface::Part {
-  std::vector<Vec3d> vertices;
+  using Vec3f = std::array<float, 3>;
+  std::vector<Vec3f> vertices;  // the mesh's (exact in double)
   std::vector<std::array<uint32_t, 3>> triangles;
-  std::vector<std::array<Vec3d, 7>> normals;  // per triangle: face, vertices a b c, edges ab bc ca (pseudo-normals)
+  std::vector<Vec3d> vertex_normals;  // angle-weighted, unit
+  // Side 3t + k of triangle t (its edge tri[k] → tri[k + 1]) → the next side on the same
+  // undirected edge, in increasing order, the last back to the first.
+  std::vector<uint32_t> next_side;
   struct Node {
-    Vec3d lo, hi;
+    Vec3f lo, hi;  // of float vertices: exact
     int32_t left = -1, right = -1;  // children; a leaf when left < 0
     uint32_t first = 0, count = 0;  // a leaf's triangles in `order`
   };
@@ -220,19 +228,48 @@ struct ObjectSurface::Part {
 
   static constexpr uint32_t leaf_size = 4;
 
+  Vec3d vertex(uint32_t v) const { return {vertices[v][0], vertices[v][1], vertices[v][2]}; }
+  Vec3d face_normal(size_t t) const {
+    const auto& tri = triangles[t];
+    const Vec3d a = vertex(tri[0]);
+    return detail::unit(detail::cross(detail::sub(vertex(tri[1]), a), detail::sub(vertex(tri[2]), a)));
+  }
+  // The unit sum of the face normals of the triangles on side `side`'s edge, in increasing
+  // order of their sides.
+  Vec3d edge_normal(uint32_t side) const {
+    uint32_t first = side;
+    for (uint32_t s = next_side[side]; s != side; s = next_side[s]) first = std::min(first, s);
+    Vec3d sum{0, 0, 0};
+    uint32_t s = first;
+    do {
+      const Vec3d face = face_normal(s / 3);
+      for (int d = 0; d < 3; ++d) sum[d] += face[d];
+      s = next_side[s];
+    } while (s != first);
+    return detail::unit(sum);
+  }
+  // The pseudo-normal of feature `feature` of triangle t (nearest_on_triangle's numbering).
+  Vec3d feature_normal(size_t t, int feature) const {
+    if (feature == 0) return face_normal(t);
+    if (feature <= 3) return vertex_normals[triangles[t][static_cast<size_t>(feature - 1)]];
+    return edge_normal(static_cast<uint32_t>(3 * t) + static_cast<uint32_t>(feature - 4));
+  }
+
   // Squared distance of p to a node's box (0 inside it).
   static double box_distance(const Node& n, const Vec3d& p) {
     double box = 0;
     for (int d = 0; d < 3; ++d) {
-      const double e = std::max({n.lo[d] - p[d], 0.0, p[d] - n.hi[d]});
+      const double e = std::max({double(n.lo[d]) - p[d], 0.0, p[d] - double(n.hi[d])});
       box += e * e;
     }
     return box;
   }
 
-  int32_t build_node(uint32_t first, uint32_t count, const std::vector<Vec3d>& centre) {
+  static size_t node_count(uint32_t count) { return count <= leaf_size ? 1 : 1 + node_count(count / 2) + node_count(count - count / 2); }
+
+  int32_t build_node(uint32_t first, uint32_t count, const std::vector<Vec3f>& centre) {
     Node n;
-    n.lo = {1e300, 1e300, 1e300}, n.hi = {-1e300, -1e300, -1e300};
+    n.lo = {HUGE_VALF, HUGE_VALF, HUGE_VALF}, n.hi = {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF};
     for (uint32_t k = first; k < first + count; ++k)
       for (uint32_t c : triangles[order[k]])
         for (int d = 0; d < 3; ++d) n.lo[d] = std::min(n.lo[d], vertices[c][d]), n.hi[d] = std::max(n.hi[d], vertices[c][d]);
@@ -253,50 +290,61 @@ struct ObjectSurface::Part {
     return id;
   }
 
+  // The rings of sides of each undirected edge: sides bucketed by their smaller vertex (in
+  // increasing order), each bucket sorted by the larger one.
+  void build_edge_rings() {
+    const size_t nv = vertices.size(), sides = 3 * triangles.size();
+    const auto ends = [this](uint32_t s) {
+      const auto& tri = triangles[s / 3];
+      const uint32_t a = tri[s % 3], b = tri[(s % 3 + 1) % 3];
+      return std::pair<uint32_t, uint32_t>(std::min(a, b), std::max(a, b));
+    };
+    std::vector<uint32_t> start(nv + 1, 0), bucketed(sides);
+    for (uint32_t s = 0; s < sides; ++s) ++start[ends(s).first + 1];
+    for (size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
+    for (uint32_t s = 0; s < sides; ++s) bucketed[start[ends(s).first]++] = s;  // start[v] ends as bucket v's end
+    next_side.resize(sides);
+    for (size_t v = 0, from = 0; v < nv; from = start[v++]) {
+      const auto by_other_end = [&](uint32_t a, uint32_t b) { return std::make_pair(ends(a).second, a) < std::make_pair(ends(b).second, b); };
+      std::sort(bucketed.begin() + static_cast<std::ptrdiff_t>(from), bucketed.begin() + static_cast<std::ptrdiff_t>(start[v]), by_other_end);
+      for (size_t i = from, j = from; i < start[v]; i = j) {
+        for (j = i + 1; j < start[v] && ends(bucketed[j]).second == ends(bucketed[i]).second; ++j) next_side[bucketed[j - 1]] = bucketed[j];
+        next_side[bucketed[j - 1]] = bucketed[i];
+      }
+    }
+  }
+
   void build() {
     const size_t nf = triangles.size();
-    std::vector<Vec3d> vertex_normal(vertices.size(), Vec3d{0, 0, 0}), centre(nf);
-    // (undirected edge, triangle, side) for every side, sorted: a run of one edge lists its
-    // triangles in order, so its face normals are summed in the order a map of edges would
-    // sum them, at a sort's cost (a 980k-triangle sphere's whole build: 2.6 s, 3.4 with a map).
-    struct EdgeSide {
-      uint64_t edge;
-      uint32_t triangle, side;
-      bool operator<(const EdgeSide& o) const { return std::tie(edge, triangle, side) < std::tie(o.edge, o.triangle, o.side); }
-    };
-    std::vector<EdgeSide> sides;
-    sides.reserve(3 * nf);
-    normals.assign(nf, {});
+    vertex_normals.assign(vertices.size(), Vec3d{0, 0, 0});
     for (size_t t = 0; t < nf; ++t) {
       const auto& tri = triangles[t];
-      const Vec3d face = detail::unit(detail::cross(detail::sub(vertices[tri[1]], vertices[tri[0]]), detail::sub(vertices[tri[2]], vertices[tri[0]])));
-      normals[t][0] = face;
+      const Vec3d face = face_normal(t);
       for (uint32_t k = 0; k < 3; ++k) {
         const uint32_t a = tri[k], b = tri[(k + 1) % 3], c = tri[(k + 2) % 3];
-        const Vec3d e1 = detail::unit(detail::sub(vertices[b], vertices[a])), e2 = detail::unit(detail::sub(vertices[c], vertices[a]));
+        const Vec3d e1 = detail::unit(detail::sub(vertex(b), vertex(a))), e2 = detail::unit(detail::sub(vertex(c), vertex(a)));
         const double angle = std::acos(std::clamp(detail::dot(e1, e2), -1.0, 1.0));
-        for (int d = 0; d < 3; ++d) vertex_normal[a][d] += angle * face[d];
-        sides.push_back({uint64_t(std::min(a, b)) << 32 | std::max(a, b), static_cast<uint32_t>(t), k});
+        for (int d = 0; d < 3; ++d) vertex_normals[a][d] += angle * face[d];
       }
-      for (int d = 0; d < 3; ++d) centre[t][d] = (vertices[tri[0]][d] + vertices[tri[1]][d] + vertices[tri[2]][d]) / 3;
     }
-    std::sort(sides.begin(), sides.end());
-    for (size_t first = 0, last = 0; first < sides.size(); first = last) {
-      Vec3d sum{0, 0, 0};
-      for (last = first; last < sides.size() && sides[last].edge == sides[first].edge; ++last)
-        for (int d = 0; d < 3; ++d) sum[d] += normals[sides[last].triangle][0][d];
-      const Vec3d edge_normal = detail::unit(sum);
-      for (size_t i = first; i < last; ++i) normals[sides[i].triangle][4 + sides[i].side] = edge_normal;
-    }
+    for (Vec3d& n : vertex_normals) n = detail::unit(n);
+    build_edge_rings();
+    std::vector<Vec3f> centre(nf);
     for (size_t t = 0; t < nf; ++t)
-      for (int k = 0; k < 3; ++k) normals[t][1 + k] = detail::unit(vertex_normal[triangles[t][k]]);
+      for (int d = 0; d < 3; ++d) {
+        const auto& tri = triangles[t];
+        centre[t][d] = static_cast<float>((double(vertices[tri[0]][d]) + vertices[tri[1]][d] + vertices[tri[2]][d]) / 3);
+      }
     order.resize(nf);
     for (size_t t = 0; t < nf; ++t) order[t] = static_cast<uint32_t>(t);
     nodes.clear();
+    nodes.reserve(node_count(static_cast<uint32_t>(nf)));
     build_node(0, static_cast<uint32_t>(nf), centre);
   }
 
-  // Signed distance within cutoff (else cutoff, *away untouched).
+  // Signed distance within cutoff (else cutoff, *away untouched). The nearest triangle is
+  // the one of least squared distance, then of least index, whatever the tree's shape: a
+  // box is passed over only when it is farther than the best so far.
   double distance(const Vec3d& p, double cutoff, Vec3d* away) const {
     double best = cutoff * cutoff;
     int64_t best_tri = -1;
@@ -307,11 +355,11 @@ struct ObjectSurface::Part {
     stack[top++] = 0;
     while (top > 0) {
       const Node& n = nodes[static_cast<size_t>(stack[--top])];
-      if (box_distance(n, p) >= best) continue;
+      if (box_distance(n, p) > best) continue;
       if (n.left < 0) {
         for (uint32_t k = n.first; k < n.first + n.count; ++k) {
           const auto& tri = triangles[order[k]];
-          const auto [q, feature] = detail::nearest_on_triangle(p, vertices[tri[0]], vertices[tri[1]], vertices[tri[2]]);
+          const auto [q, feature] = detail::nearest_on_triangle(p, vertex(tri[0]), vertex(tri[1]), vertex(tri[2]));
           const Vec3d e = detail::sub(p, q);
           const double d2 = detail::dot(e, e);
           if (d2 < best || (d2 == best && best_tri >= 0 && order[k] < best_tri)) best = d2, best_tri = order[k], best_feature = feature, best_point = q;
@@ -327,9 +375,8 @@ struct ObjectSurface::Part {
     if (best_tri < 0) return cutoff;
     const Vec3d e = detail::sub(p, best_point);
     const double dist = std::sqrt(best);
-    const Vec3d& normal = normals[static_cast<size_t>(best_tri)][static_cast<size_t>(best_feature)];
-    const double sign = detail::dot(e, normal) < 0 ? -1.0 : 1.0;
-    if (away) *away = dist > 1e-12 ? detail::scaled(e, sign / dist) : normals[static_cast<size_t>(best_tri)][0];
+    const double sign = detail::dot(e, feature_normal(static_cast<size_t>(best_tri), best_feature)) < 0 ? -1.0 : 1.0;
+    if (away) *away = dist > 1e-12 ? detail::scaled(e, sign / dist) : face_normal(static_cast<size_t>(best_tri));
     return sign * dist;
   }
 };
@@ -337,30 +384,40 @@ struct ObjectSurface::Part {
 inline Result<ObjectSurface> ObjectSurface::build(const TriangleMesh& mesh, const uint8_t* vertex_top) {
   if (Status s = validate_mesh(mesh); !s) return s.with_context("settling");
   ObjectSurface surface;
-  surface.parts_.resize(1);
-  std::vector<int64_t> index[2];
-  for (int part = 0; part < 2; ++part) index[part].assign(mesh.vertex_count(), -1);
-  for (size_t t = 0; t < mesh.triangle_count(); ++t) {
-    const uint32_t* tri = &mesh.triangles[3 * t];
-    const int part = vertex_top && vertex_top[tri[0]] && vertex_top[tri[1]] && vertex_top[tri[2]] ? 1 : 0;
-    if (part >= static_cast<int>(surface.parts_.size())) surface.parts_.resize(2);
+  const auto part_of = [&](const uint32_t* tri) { return vertex_top && vertex_top[tri[0]] && vertex_top[tri[1]] && vertex_top[tri[2]] ? 1 : 0; };
+  size_t count[2] = {0, 0};
+  for (size_t t = 0; t < mesh.triangle_count(); ++t) ++count[part_of(&mesh.triangles[3 * t])];
+  surface.parts_.resize(2);
+  for (int part = 0; part < 2; ++part) {
     Part& p = surface.parts_[static_cast<size_t>(part)];
     p.top = part == 1;
-    std::array<uint32_t, 3> local{};
-    for (int k = 0; k < 3; ++k) {
-      int64_t& id = index[part][tri[k]];
-      if (id < 0) {
-        id = static_cast<int64_t>(p.vertices.size());
-        const float* v = &mesh.vertices[3 * size_t(tri[k])];
-        p.vertices.push_back({v[0], v[1], v[2]});
+    if (!count[part]) continue;
+    p.triangles.reserve(count[part]);
+    p.vertices.reserve(std::min(mesh.vertex_count(), 3 * count[part]));
+    {
+      // The part's vertices, in the order its triangles first name them.
+      std::vector<uint32_t> index(mesh.vertex_count(), UINT32_MAX);
+      for (size_t t = 0; t < mesh.triangle_count(); ++t) {
+        const uint32_t* tri = &mesh.triangles[3 * t];
+        if (part_of(tri) != part) continue;
+        std::array<uint32_t, 3> local{};
+        for (int k = 0; k < 3; ++k) {
+          uint32_t& id = index[tri[k]];
+          if (id == UINT32_MAX) {
+            id = static_cast<uint32_t>(p.vertices.size());
+            const float* v = &mesh.vertices[3 * size_t(tri[k])];
+            p.vertices.push_back({v[0], v[1], v[2]});
+          }
+          local[static_cast<size_t>(k)] = id;
+        }
+        p.triangles.push_back(local);
       }
-      local[static_cast<size_t>(k)] = static_cast<uint32_t>(id);
     }
-    p.triangles.push_back(local);
+    p.vertices.shrink_to_fit();  // a top part's reserve was an upper bound
+    p.build();
   }
-  for (Part& p : surface.parts_)
-    if (!p.triangles.empty()) p.build();
-  if (surface.parts_[0].triangles.empty()) surface.parts_.erase(surface.parts_.begin());
+  surface.parts_.erase(std::remove_if(surface.parts_.begin(), surface.parts_.end(), [](const Part& p) { return p.triangles.empty(); }),
+                       surface.parts_.end());
   return surface;
 }
 

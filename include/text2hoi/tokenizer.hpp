@@ -36,8 +36,11 @@
 // from Python's unicodedata (the Unicode version is in that header) and checked against
 // the regex module CLIP uses; CLIP itself follows the Unicode version of the Python and
 // regex it runs on, so characters newer than the tables' version may differ there.
-// Time is O(n log n) in the text length; nothing is cached, so a Tokenizer is safe to use
-// from several threads at once.
+// Time: the whole text is checked to be UTF-8, then steps 2-7 run on blocks of it of about
+// 1 KiB, each ending before an ASCII space, tab, newline or form feed (no step looks across
+// one: the ids are the same as from the whole text), until `max_tokens` are found: a 100 k
+// character prompt costs what its first words do. O(n log n) in the length of a single
+// word (BPE). Nothing is cached, so a Tokenizer is safe to use from several threads at once.
 //
 // tokenize(text, context, padded) = [sot] + encode(text) + [eot], cut to `context`
 // with the last entry forced to eot (clip.tokenize(truncate=True)), then zeros up to
@@ -51,6 +54,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -73,6 +77,17 @@ struct TokenizerOptions {
   bool ftfy_subset = true;  // step 2 above; off = CLIP with ftfy.fix_text as the identity
 };
 
+// What encode() / tokenize() left out of a text, and how much of it the vocabulary knows.
+struct TokenizeReport {
+  static constexpr size_t dropped_limit = 200;
+  // The cleaned text (steps 1-5) from the first word that did not fit whole to the end, at
+  // most dropped_limit bytes of it (then "…", U+2026); empty when every token fit.
+  std::string dropped;
+  // Words of letters among those kept that are a single token of the vocabulary ("mug</w>"):
+  // 0 for a text of emoji, symbols, digits or control characters alone.
+  size_t known_words = 0;
+};
+
 class Tokenizer {
  public:
   static Result<Tokenizer> load(const WeightFile& file, const TokenizerOptions& options = {});
@@ -81,11 +96,16 @@ class Tokenizer {
 
   // Steps 1-5: the lower-cased UTF-8 text that the split sees.
   static Result<std::string> clean(std::string_view text, const TokenizerOptions& options = {});
+  // Whether `text` is empty or whitespace alone (Python's str.isspace); invalid UTF-8 is not
+  // blank (encode says what is wrong with it).
+  static bool blank(std::string_view text);
   // Token ids of the text without start/end tokens; at most max_tokens of them (the
-  // rest of the text is then not split at all).
-  Result<std::vector<int32_t>> encode(std::string_view text, size_t max_tokens = std::numeric_limits<size_t>::max()) const;
+  // rest of the text is then not split at all). `report`, when given, says what was left out.
+  Result<std::vector<int32_t>> encode(std::string_view text, size_t max_tokens = std::numeric_limits<size_t>::max(),
+                                      TokenizeReport* report = nullptr) const;
   // CLIP's layout (see above); context_length >= 2, padded_length >= 0.
-  Result<std::vector<int32_t>> tokenize(std::string_view text, int64_t context_length, int64_t padded_length = 0) const;
+  Result<std::vector<int32_t>> tokenize(std::string_view text, int64_t context_length, int64_t padded_length = 0,
+                                        TokenizeReport* report = nullptr) const;
 
   int32_t start_id() const { return sot_; }
   int32_t end_id() const { return eot_; }
@@ -116,9 +136,9 @@ namespace detail {
 using CodePoints = std::vector<uint32_t>;
 
 // Strict UTF-8: no overlong forms, surrogates, values above U+10FFFF or cut sequences.
-inline Status decode_utf8(std::string_view s, CodePoints& out) {
-  out.clear();
-  out.reserve(s.size());
+// `out` = null: checked only.
+inline Status decode_utf8(std::string_view s, CodePoints* out) {
+  if (out) out->clear(), out->reserve(s.size());
   const auto* p = reinterpret_cast<const unsigned char*>(s.data());
   const size_t n = s.size();
   for (size_t i = 0; i < n;) {
@@ -137,7 +157,7 @@ inline Status decode_utf8(std::string_view s, CodePoints& out) {
       std::snprintf(msg, sizeof msg, "text is not valid UTF-8: byte 0x%02X at offset %zu", b, i);
       return Status(StatusCode::invalid_argument, msg);
     }
-    out.push_back(cp);
+    if (out) out->push_back(cp);
     i += len;
   }
   return ok_status();
@@ -164,7 +184,7 @@ inline void append_utf8(uint32_t cp, std::string& out) {
 // Appends the code points of a (valid, generated) UTF-8 literal.
 inline void append_literal(const char* utf8, CodePoints& out) {
   CodePoints cps;
-  decode_utf8(utf8, cps);
+  decode_utf8(utf8, &cps);
   out.insert(out.end(), cps.begin(), cps.end());
 }
 
@@ -176,13 +196,22 @@ inline uint32_t run_value(const uint32_t (&runs)[N], uint32_t cp, unsigned shift
   return *(it - 1) & ((1u << shift) - 1);  // runs[0] starts at code point 0
 }
 
-inline uint8_t char_class(uint32_t cp) { return static_cast<uint8_t>(run_value(unicode::class_runs, cp, 3)); }
+inline uint8_t char_class(uint32_t cp) {
+  // ASCII from a table made once: the runs' binary search was most of the time of cleaning.
+  static const std::array<uint8_t, 128> ascii = [] {
+    std::array<uint8_t, 128> a{};
+    for (uint32_t c = 0; c < 128; ++c) a[c] = static_cast<uint8_t>(run_value(unicode::class_runs, c, 3));
+    return a;
+  }();
+  return cp < 128 ? ascii[cp] : static_cast<uint8_t>(run_value(unicode::class_runs, cp, 3));
+}
 inline bool is_py_space(uint32_t cp) {  // str.isspace
   const uint8_t c = char_class(cp);
   return c == unicode::space || c == unicode::py_space;
 }
 
 inline uint32_t lower_simple(uint32_t cp) {
+  if (cp < 0x80) return cp - 'A' < 26 ? cp + 32 : cp;  // the first run of the table, without its search
   const unicode::LowerRun* end = std::end(unicode::lower_runs);
   const unicode::LowerRun* it =
       std::upper_bound(std::begin(unicode::lower_runs), end, cp, [](uint32_t c, const unicode::LowerRun& r) { return c < r.first; });
@@ -218,7 +247,13 @@ inline void nfc(CodePoints& text) {
   constexpr uint32_t s_count = 19 * v_count * t_count;
   CodePoints d;
   d.reserve(text.size());
+  // Below nfc_quick_below nothing decomposes or composes with what comes before it (the
+  // quick check above rests on it): no table search for those.
   for (uint32_t c : text) {
+    if (c < unicode::nfc_quick_below) {
+      d.push_back(c);
+      continue;
+    }
     if (c >= s_base && c < s_base + s_count) {  // Hangul syllable: L V (T)
       const uint32_t i = c - s_base;
       d.push_back(l_base + i / (v_count * t_count));
@@ -257,7 +292,7 @@ inline void nfc(CodePoints& text) {
   for (uint32_t c : d) {
     const uint32_t cc = combining_class(c);
     // c joins the last starter unless something between them has class 0 or >= its own.
-    if (starter != SIZE_MAX && (text.size() == starter + 1 || combining_class(text.back()) < cc)) {
+    if (c >= unicode::nfc_quick_below && starter != SIZE_MAX && (text.size() == starter + 1 || combining_class(text.back()) < cc)) {
       if (const uint32_t comp = compose(text[starter], c)) {
         text[starter] = comp;
         continue;
@@ -278,9 +313,10 @@ inline void ftfy_subset(CodePoints& text) {
     else if (c >= 0x201C && c <= 0x201F) c = '"';
     mapped.push_back(c);
   };
+  static_assert(unicode::ftfy_replacements[0].code >= 0x80, "ASCII is never replaced");
   for (uint32_t c : text) {
     if (c >= 0x80 && c <= 0x9F) c = unicode::ftfy_c1[c - 0x80];
-    if (const unicode::CodeMap* m = find_code(std::begin(unicode::ftfy_replacements), std::end(unicode::ftfy_replacements), c)) {
+    if (const unicode::CodeMap* m = c < 0x80 ? nullptr : find_code(std::begin(unicode::ftfy_replacements), std::end(unicode::ftfy_replacements), c)) {
       CodePoints r;
       append_literal(m->value, r);
       for (uint32_t x : r) uncurl(x);
@@ -449,8 +485,10 @@ inline size_t match_literal(const CodePoints& t, size_t i, const char* lit) {
 // Length of CLIP's split-pattern match starting at i, or 0 when the character is
 // skipped (whitespace, U+0345).
 inline size_t next_piece(const CodePoints& t, size_t i) {
-  if (size_t m = match_literal(t, i, "<|startoftext|>")) return m;
-  if (size_t m = match_literal(t, i, "<|endoftext|>")) return m;
+  if (t[i] == '<') {  // only '<' itself matches the special tokens' first character
+    if (size_t m = match_literal(t, i, "<|startoftext|>")) return m;
+    if (size_t m = match_literal(t, i, "<|endoftext|>")) return m;
+  }
   if (t[i] == '\'')
     for (const char* c : {"'s", "'t", "'re", "'ve", "'m", "'ll", "'d"})
       if (size_t m = match_literal(t, i, c)) return m;
@@ -478,7 +516,7 @@ inline uint32_t byte_char(unsigned b) {
 // Steps 1-5 of the header docs; the result is in `out`.
 inline Status clean_text(std::string_view text, const TokenizerOptions& options, CodePoints& out) {
   CodePoints tmp;
-  Status s = decode_utf8(text, out);
+  Status s = decode_utf8(text, &out);
   if (!s) return s;
   if (options.ftfy_subset) ftfy_subset(out);
   html_unescape(out, tmp);
@@ -488,6 +526,38 @@ inline Status clean_text(std::string_view text, const TokenizerOptions& options,
   return ok_status();
 }
 
+// Where the block of `text` that starts at `start` ends: before the first ASCII space, tab,
+// newline or form feed 1 KiB on, or at the end. No step of the cleanup or the split looks
+// across such a character (it ends every entity, escape, word and run of marks, and is
+// neither cased nor case-ignorable), so the blocks' ids in turn are the whole text's.
+inline size_t block_end(std::string_view text, size_t start) {
+  constexpr size_t block_bytes = 1024;
+  if (text.size() - start <= block_bytes) return text.size();
+  const size_t at = text.find_first_of(" \t\n\f", start + block_bytes);
+  return at == std::string_view::npos ? text.size() : at;
+}
+
+// TokenizeReport::dropped: the cleaned code points of `t` from `from`, then the cleaned
+// blocks of `text` from `next` (a space between), at most dropped_limit bytes.
+inline std::string rest_of_text(const CodePoints& t, size_t from, std::string_view text, size_t next, const TokenizerOptions& options) {
+  constexpr size_t limit = TokenizeReport::dropped_limit;
+  std::string out;
+  for (size_t k = from; k < t.size() && out.size() <= limit; ++k) append_utf8(t[k], out);
+  CodePoints cleaned;
+  for (; next < text.size() && out.size() <= limit; next = block_end(text, next)) {
+    clean_text(text.substr(next, block_end(text, next) - next), options, cleaned);  // valid: the whole text was checked
+    if (!cleaned.empty() && !out.empty()) out += ' ';
+    for (size_t k = 0; k < cleaned.size() && out.size() <= limit; ++k) append_utf8(cleaned[k], out);
+  }
+  if (out.size() > limit) {
+    size_t cut = limit;
+    while (cut > 0 && (static_cast<unsigned char>(out[cut]) & 0xC0) == 0x80) --cut;  // a whole character
+    out.resize(cut);
+    out += "\xE2\x80\xA6";  // …
+  }
+  return out;
+}
+
 }  // namespace detail
 
 struct Tokenizer::Scratch {
@@ -495,6 +565,11 @@ struct Tokenizer::Scratch {
   std::vector<uint8_t> alive;
   std::vector<std::pair<int32_t, int32_t>> heap, batch;  // (rank, position)
 };
+
+inline bool Tokenizer::blank(std::string_view text) {
+  detail::CodePoints t;
+  return detail::decode_utf8(text, &t) && std::all_of(t.begin(), t.end(), detail::is_py_space);
+}
 
 inline Result<std::string> Tokenizer::clean(std::string_view text, const TokenizerOptions& options) {
   detail::CodePoints a;
@@ -608,37 +683,51 @@ inline void Tokenizer::bpe(const std::string& bytes, Scratch& s, std::vector<int
   for (int32_t i = 0; i >= 0; i = s.next[size_t(i)]) out.push_back(s.sym[size_t(i)]);
 }
 
-inline Result<std::vector<int32_t>> Tokenizer::encode(std::string_view text, size_t max_tokens) const {
-  detail::CodePoints t;
-  Status s = detail::clean_text(text, options_, t);
-  if (!s) return s;
-  std::vector<int32_t> ids;
+inline Result<std::vector<int32_t>> Tokenizer::encode(std::string_view text, size_t max_tokens, TokenizeReport* report) const {
+  if (Status s = detail::decode_utf8(text, nullptr); !s) return s;  // all of it, though the end may never be read
+  if (report) *report = TokenizeReport();
+  std::vector<int32_t> ids, piece_ids;
   Scratch scratch;
   std::string bytes;
-  for (size_t i = 0; i < t.size() && ids.size() < max_tokens;) {
-    const size_t len = detail::next_piece(t, i);
-    if (len == 0) {
-      ++i;
-      continue;
+  detail::CodePoints t;
+  for (size_t start = 0; start < text.size();) {
+    const size_t stop = detail::block_end(text, start);
+    if (Status s = detail::clean_text(text.substr(start, stop - start), options_, t); !s) return s;
+    start = stop;
+    for (size_t i = 0; i < t.size();) {
+      const size_t len = detail::next_piece(t, i);
+      if (len == 0) {
+        ++i;
+        continue;
+      }
+      bytes.clear();
+      for (size_t k = i; k < i + len; ++k) detail::append_utf8(t[k], bytes);
+      piece_ids.clear();
+      const bool special = bytes[0] == '<' && (bytes == "<|startoftext|>" || bytes == "<|endoftext|>");
+      if (special)
+        piece_ids.push_back(bytes[2] == 's' ? sot_ : eot_);
+      else
+        bpe(bytes, scratch, piece_ids);
+      const size_t room = max_tokens - ids.size();
+      ids.insert(ids.end(), piece_ids.begin(), piece_ids.begin() + static_cast<std::ptrdiff_t>(std::min(room, piece_ids.size())));
+      if (piece_ids.size() > room) {  // this word is cut or left out, and all after it
+        if (report) report->dropped = detail::rest_of_text(t, i, text, start, options_);
+        return ids;
+      }
+      if (report && !special && piece_ids.size() == 1 && detail::char_class(t[i]) == detail::unicode::letter) ++report->known_words;
+      i += len;
+      if (!report && ids.size() == max_tokens) return ids;  // a report needs to know whether more follows
     }
-    bytes.clear();
-    for (size_t k = i; k < i + len; ++k) detail::append_utf8(t[k], bytes);
-    i += len;
-    if (bytes == "<|startoftext|>" || bytes == "<|endoftext|>") {
-      ids.push_back(bytes[2] == 's' ? sot_ : eot_);
-      continue;
-    }
-    bpe(bytes, scratch, ids);
   }
-  if (ids.size() > max_tokens) ids.resize(max_tokens);
   return ids;
 }
 
-inline Result<std::vector<int32_t>> Tokenizer::tokenize(std::string_view text, int64_t context_length, int64_t padded_length) const {
+inline Result<std::vector<int32_t>> Tokenizer::tokenize(std::string_view text, int64_t context_length, int64_t padded_length,
+                                                       TokenizeReport* report) const {
   if (context_length < 2)
     return Status(StatusCode::invalid_argument, "tokenize: context length " + std::to_string(context_length) + " leaves no room for the start and end tokens");
   if (padded_length < 0) return Status(StatusCode::invalid_argument, "tokenize: padded length " + std::to_string(padded_length) + " is negative");
-  Result<std::vector<int32_t>> body = encode(text, static_cast<size_t>(context_length - 2));
+  Result<std::vector<int32_t>> body = encode(text, static_cast<size_t>(context_length - 2), report);
   if (!body) return body.status();
   std::vector<int32_t> ids;
   ids.reserve(static_cast<size_t>(std::max(context_length, padded_length)));

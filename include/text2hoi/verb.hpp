@@ -13,10 +13,10 @@
 //
 // Which verb: the prompt's lower-cased words by their stems, in this order: pass (pass,
 // transfer, swap, switch, "one hand", "other hand", "between … hands", "left … to …
-// right" or the other way), drink (drink, sip, mouth, gulp), pour (pour, tip, empty,
-// spill), shake (shake, jiggle, rattle, wiggle), open (open, lid), inspect (inspect,
+// right" or the other way), drink (drink, sip, mouth, gulp), pour (pour, tip, tilt, empty,
+// spill), shake (shake, jiggle, rattle, wiggle, wave), open (open, "lid"), inspect (inspect,
 // examine, look, rotate, study, observe, view, "turn … around"), put down ("put / set …
-// down", "put … back", place, lower), hand over (give, offer, "hold out", "hand … over",
+// down", "put … back", place, lower, "down" with table, rest or onto), hand over (give, offer, "hold out", "hand … over",
 // someone, person, friend), pick up (pick, lift, grab, raise, take, grasp, hold, carry);
 // none of them: no verb, and the network's motion is kept as it is. (A CLIP prototype of
 // each verb, the mean feature of its release-form prompts, read 22 of 27 paraphrases
@@ -32,13 +32,15 @@
 //           the wrist), tipped by U(0.7, 1.3) rad towards the person (s 0.35 → 0.5, back 0.6 → 0.75)
 // inspect   lifted by U(0.14, 0.24) m, turned about up by ±U(0.6, 1.4) rad (s 0.3 → 0.55),
 //           tilted by ±U(0.3, 0.7) rad about a level axis (s 0.55 → 0.75)
-// shake     lifted by U(0.10, 0.22) m, then moved to and fro along up or a level axis by
-//           U(0.02, 0.05) m at U(2, 4) Hz, under a sin² envelope over s 0.3 … 0.8
+// shake     lifted by U(0.10, 0.22) m (s ≤ 0.25), then moved to and fro along up or a level
+//           axis by U(0.025, 0.05) m at U(2.5, 4) Hz over s 0.3 … 0.85 (ramped in and out)
 // open      the lid turned to U(1.2, 1.6) rad (s 0.1 → 0.6) while a hand holds it
 // hand over moved away from the person (or up) by U(0.15, 0.25) m and up by U(0.12, 0.20) m
 // pass      one hand alone, then both (overlap_frames), then the other alone
-// A span that ends with a release returns every offset to zero over its last quarter (the
-// object is put back where the network put it, then down on the support by hold.hpp).
+// Every verb but put down also carries it where the seed says: up to 8 cm to a side, towards
+// or away from the person, and up (ramped in over s ≤ 0.25). A span that ends with a release
+// returns every offset to zero over its last fifth (the object is put back where the
+// network put it, then down on the support by hold.hpp).
 // Shown already (no motion added): pour tilting 60° or more, drink lifting 8 cm and tilting
 // 30°, inspect turning 30°, pick up / hand over lifting 8 cm, shake reversing 3 times.
 #pragma once
@@ -63,6 +65,11 @@ const char* verb_name(Verb v);  // "pick_up", …; "none"
 
 // The verb the words of `text` name, or Verb::none.
 Verb verb_of(const std::string& text);
+// The hands the words of `text` name: both for "both", "two hands", "each hand", a left and
+// a right hand named together, or a pass; left or right for that hand alone ("left" or
+// "right" within two words before "hand", "hands", "palm", "fingers" or "thumb"); none
+// otherwise (then the release's CLIP lookup decides, lookup.hpp).
+std::optional<HandType> hand_type_of(const std::string& text);
 
 // What a verb's motion needs to know of the scene.
 struct VerbScene {
@@ -81,7 +88,8 @@ struct VerbScene {
 };
 
 // The holds the verb needs: a put down held from the first frame and let go before the
-// end, a pass's hand-over, a lid held for open; a span for a verb when the plan has none.
+// end, a pass's hand-over, a lid held for open, both hands holding when both are named;
+// a span for a verb when the plan has none.
 void adjust_plan(const VerbScene& scene, HoldPlan& plan, int64_t frames);
 // The motion added to each held span (empty for Verb::none).
 SpanShape verb_shape(const VerbScene& scene);
@@ -132,6 +140,22 @@ inline bool followed(const std::vector<std::string>& words, const char* first, c
 
 }  // namespace detail
 
+inline std::optional<HandType> hand_type_of(const std::string& text) {
+  const std::vector<std::string> w = detail::lower_words(text);
+  auto named = [&](const char* side) {
+    for (const char* part : {"hand", "hands", "palm", "fingers", "thumb"})
+      if (detail::followed(w, side, part, 2)) return true;
+    return false;
+  };
+  const bool left = named("left"), right = named("right");
+  if (detail::has_word(w, "both") || detail::followed(w, "two", "hands", 1) || detail::followed(w, "each", "hand", 1) ||
+      (left && right) || verb_of(text) == Verb::pass)
+    return HandType::both;
+  if (left) return HandType::left;
+  if (right) return HandType::right;
+  return std::nullopt;
+}
+
 inline Verb verb_of(const std::string& text) {
   const std::vector<std::string> w = detail::lower_words(text);
   using detail::followed;
@@ -143,14 +167,15 @@ inline Verb verb_of(const std::string& text) {
       followed(w, "between", "hands", 2) || hand_to_hand)
     return Verb::pass;
   if (has_stem(w, {"drink", "drank", "sip", "mouth", "gulp"})) return Verb::drink;
-  if (has_stem(w, {"pour", "tip", "empty", "empties", "emptie", "spill"})) return Verb::pour;
-  if (has_stem(w, {"shak", "shook", "jiggl", "rattl", "wiggl"})) return Verb::shake;
-  if (has_stem(w, {"open", "lid", "unlid"})) return Verb::open;
+  if (has_stem(w, {"pour", "tip", "tilt", "empty", "empties", "emptie", "spill"})) return Verb::pour;
+  if (has_stem(w, {"shak", "shook", "jiggl", "rattl", "wiggl", "wav"})) return Verb::shake;
+  if (has_stem(w, {"open", "unlid"}) || has_word(w, "lid") || has_word(w, "lids")) return Verb::open;  // not a lidded box
   if (has_stem(w, {"inspect", "examin", "look", "rotat", "stud", "observ", "view"}) || followed(w, "turn", "around", 3) ||
       followed(w, "turns", "around", 3))
     return Verb::inspect;
   if (followed(w, "put", "down", 4) || followed(w, "set", "down", 4) || followed(w, "puts", "down", 4) || followed(w, "sets", "down", 4) ||
-      followed(w, "put", "back", 3) || has_stem(w, {"place", "lower"}))
+      followed(w, "put", "back", 3) || has_stem(w, {"place", "lower"}) ||
+      (has_word(w, "down") && (has_word(w, "table") || has_stem(w, {"rest", "onto"}))))
     return Verb::put_down;
   if (has_stem(w, {"give", "gave", "offer"}) || followed(w, "hold", "out", 3) || followed(w, "hand", "over", 3) ||
       followed(w, "hands", "over", 3) || has_word(w, "someone") || has_word(w, "person") || has_word(w, "friend"))
@@ -178,10 +203,10 @@ inline Vec3d level_or_any(const Vec3d& v, const Vec3d& up) {
 
 // What the span's path shows already.
 struct SpanMotion {
-  double lift = 0, tilt = 0, turn = 0;
+  double lift = 0, tilt = 0, turn = 0, away = 0;  // away: the centre's most away from the person, or up
   int reversals = 0;
 };
-inline SpanMotion span_motion(const VerbScene& vs, const HoldSpan& span, const ObjectPath& path) {
+inline SpanMotion span_motion(const VerbScene& vs, const HoldSpan& span, const ObjectPath& path, const Vec3d& towards_person) {
   SpanMotion m;
   const RigidPose& first = path.pose[static_cast<size_t>(span.first)];
   const double base = (*vs.lowest)(first);
@@ -193,6 +218,9 @@ inline SpanMotion span_motion(const VerbScene& vs, const HoldSpan& span, const O
     m.tilt = std::max(m.tilt, angle_between(mat_apply(p.r, object_up), vs.up));
     m.turn = std::max(m.turn, rotation_angle(mat_mul(p.r, mat_transpose(first.r))));
     centres.push_back(pose_point(p, vs.centre));
+    const Vec3d moved = sub(centres.back(), centres.front());
+    const double out = std::max(0.0, -dot(moved, towards_person)), up = std::max(0.0, dot(moved, vs.up));
+    m.away = std::max(m.away, std::sqrt(out * out + up * up));
   }
   // Reversals of the centre's velocity along each axis, at 0.2 m/s (a 2 cm, 2 Hz shake
   // peaks at 0.25 m/s; the network's jitter stays below).
@@ -234,6 +262,8 @@ inline void adjust_plan(const VerbScene& vs, HoldPlan& plan, int64_t frames) {
     const int64_t k = std::min_element(g.begin(), g.end()) - g.begin();
     if (h == nearest || g[static_cast<size_t>(k)] < plan.gap[static_cast<size_t>(nearest)][static_cast<size_t>(closest)]) nearest = h, closest = k;
   }
+  if (vs.verb != Verb::open) plan.lid = {false, false};  // only opening holds the lid alone
+  plan.may_start_up = vs.verb == Verb::put_down;         // every other verb starts on the table
   if (vs.verb == Verb::open) {
     // The lid held for 45 % of the motion (the data's lid turns over about 30 %), from where
     // the plan's lid hand starts (else the nearest hand's closest approach), within 1/5 … 1/2.
@@ -262,6 +292,11 @@ inline void adjust_plan(const VerbScene& vs, HoldPlan& plan, int64_t frames) {
         plan.lid[static_cast<size_t>(h)] = false;
         std::fill(plan.hold[static_cast<size_t>(h)].begin() + from, plan.hold[static_cast<size_t>(h)].end(), uint8_t(1));
       }
+  }
+  if (both && vs.hand_type == HandType::both && vs.verb != Verb::pass) {
+    // Both hands named: both hold whenever either holds (the data's two-hand motions).
+    for (int64_t f = 0; f < frames; ++f)
+      if (body_held(f)) plan.hold[0][static_cast<size_t>(f)] = plan.hold[1][static_cast<size_t>(f)] = 1;
   }
   if (vs.verb == Verb::put_down) {
     // Held from the first frame by the hands that hold first; let go at 3/4 at the latest.
@@ -320,7 +355,6 @@ inline SpanShape verb_shape(const VerbScene& vs) {
       }
       return;
     }
-    const detail::SpanMotion shown = detail::span_motion(vs, span, path);
     const std::vector<RigidPose> base(path.pose.begin() + span.first, path.pose.begin() + span.last + 1);
     const RigidPose& first = base.front();
     const double height = detail::dot(vs.up, detail::mat_apply(first.r, detail::sub(vs.top, vs.centre))) * 2;  // about its height
@@ -334,7 +368,13 @@ inline SpanShape verb_shape(const VerbScene& vs) {
     const Vec3d object_centre = pose_point(first, vs.centre);
     const Vec3d from_wrist = detail::level_or_any(detail::sub(object_centre, wrist), vs.up);
     const Vec3d towards_person = vs.mouth ? detail::level_or_any(detail::sub(*vs.mouth, object_centre), vs.up) : detail::scaled(from_wrist, -1);
+    const detail::SpanMotion shown = detail::span_motion(vs, span, path, towards_person);
     auto lift_to = [&](double target) { return std::max(0.0, target - shown.lift); };
+    // Where this seed carries it: up to 8 cm to a side, towards or away from the person, and up.
+    const Vec3d side = detail::unit(detail::cross(vs.up, towards_person));
+    Vec3d carry{0, 0, 0};
+    for (int d = 0; d < 3; ++d)
+      carry[d] = uniform(8, -0.08, 0.08) * side[d] + uniform(9, -0.08, 0.08) * towards_person[d] + uniform(10, 0, 0.08) * vs.up[d];
     for (int64_t f = span.first; f <= span.last; ++f) {
       const double s = double(f - span.first) / double(n);
       const RigidPose& p = base[static_cast<size_t>(f - span.first)];
@@ -342,21 +382,26 @@ inline SpanShape verb_shape(const VerbScene& vs) {
       auto move = [&](const Vec3d& by) {
         for (int d = 0; d < 3; ++d) out.t[d] += by[d];
       };
+      if (vs.verb != Verb::put_down) move(detail::scaled(carry, detail::bump(s, 0, 0.25, 0.8, 0.2, back)));
       switch (vs.verb) {
-        case Verb::pick_up:
-        case Verb::hand_over: {
+        case Verb::pick_up: {
           if (shown.lift >= 0.08) break;
-          const double up = vs.verb == Verb::pick_up ? lift_to(uniform(0, 0.10, 0.22)) : uniform(1, 0.12, 0.20);
-          const double away = vs.verb == Verb::hand_over ? uniform(2, 0.15, 0.25) : 0.0;
-          const double w = detail::bump(s, 0, vs.verb == Verb::pick_up ? 0.35 : 0.6, 0.75, 0.25, back);
-          move(detail::scaled(vs.up, up * w));
-          move(detail::scaled(towards_person, -away * w));
+          move(detail::scaled(vs.up, lift_to(uniform(0, 0.10, 0.22)) * detail::bump(s, 0, 0.35, 0.75, 0.25, back)));
+          break;
+        }
+        case Verb::hand_over: {
+          if (shown.away >= 0.18) break;
+          const double w = detail::bump(s, 0, 0.6, 0.75, 0.25, back);
+          move(detail::scaled(vs.up, std::max(0.0, uniform(1, 0.12, 0.20) - shown.lift) * w));
+          move(detail::scaled(towards_person, -uniform(2, 0.15, 0.25) * w));
           break;
         }
         case Verb::put_down: {
-          // From up in the air at the start down to where the network puts it.
-          const double start = uniform(0, 0.12, 0.22) - std::max(0.0, (*vs.lowest)(first) - vs.support);
-          if (start > 0) move(detail::scaled(vs.up, start * (1 - min_jerk(s / 0.7))));
+          // Up in the air at the start (as the network has it, at least U(0.12, 0.22) m), on
+          // the support from s = 0.75 on: the hold ends there (adjust_plan).
+          const double here = (*vs.lowest)(p) - vs.support, start = std::max(here, uniform(0, 0.12, 0.22));
+          const double w = min_jerk(s / 0.75);
+          move(detail::scaled(vs.up, (1 - w) * start - here));
           break;
         }
         case Verb::pour:
@@ -381,20 +426,18 @@ inline SpanShape verb_shape(const VerbScene& vs) {
           move(detail::scaled(vs.up, w * lift_to(uniform(0, 0.14, 0.24))));
           move(detail::scaled(towards_person, w * uniform(1, 0.0, 0.08)));
           const double turn = uniform(2, 0.6, 1.4) * (uniform(3, 0, 1) < 0.5 ? -1 : 1), tilt = uniform(4, -0.7, 0.7);
-          const Vec3d side = detail::unit(detail::cross(vs.up, towards_person));
           const double tt = detail::bump(s, 0.3, 0.25, 0.8, 0.2, back), tl = detail::bump(s, 0.55, 0.2, 0.8, 0.2, back);
           const Vec3d centre = pose_point(out, vs.centre);
           out = turned(out, detail::mat_mul(rotation_about(side, tilt * tl), rotation_about(vs.up, turn * tt)), centre);
           break;
         }
-        case Verb::shake: {
-          if (shown.reversals >= 3) break;
-          const double w = detail::bump(s, 0, 0.3, 0.85, 0.15, back);
+        case Verb::shake: {  // (the network's path may reverse at jumps: the count shows no shake)
+          const double w = detail::bump(s, 0, 0.25, 0.85, 0.15, back);
           move(detail::scaled(vs.up, w * lift_to(uniform(0, 0.10, 0.22))));
           const int which = static_cast<int>(uniform(1, 0, 3));
           const Vec3d axis = which == 0 ? vs.up : which == 1 ? towards_person : detail::unit(detail::cross(vs.up, towards_person));
-          const double amplitude = uniform(2, 0.02, 0.05), hz = uniform(3, 2, 4);
-          const double e = s > 0.3 && s < 0.8 ? std::pow(std::sin(detail::pi * (s - 0.3) / 0.5), 2) : 0.0;
+          const double amplitude = uniform(2, 0.025, 0.05), hz = uniform(3, 2.5, 4);
+          const double e = detail::bump(s, 0.3, 0.08, 0.77, 0.08, true);  // in, a plateau, out
           move(detail::scaled(axis, amplitude * e * std::sin(2 * detail::pi * hz * double(f - span.first) / vs.fps)));
           break;
         }

@@ -1,5 +1,7 @@
-// libFuzzer target: CLIP's tokenizer (cleanup, Unicode tables, split, BPE) on arbitrary
-// bytes, with a byte-level vocabulary and a few merges; ids must stay in the vocabulary.
+// libFuzzer target: CLIP's tokenizer (cleanup, Unicode tables, split, BPE, the blocks a
+// long text is read in, the report of what was cut) on arbitrary bytes, with a byte-level
+// vocabulary and a few merges; ids must stay in the vocabulary, and reading a text in
+// blocks must give the ids of the whole.
 #include <text2hoi/tokenizer.hpp>
 
 #include <cstddef>
@@ -38,12 +40,22 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);
   const t2h::Tokenizer& tok = tokenizer();
   (void)t2h::Tokenizer::clean(text);
+  (void)t2h::Tokenizer::blank(text);
   for (int64_t context : {22, 77}) {
-    auto ids = tok.tokenize(text, context, 77);
+    t2h::TokenizeReport report;
+    auto ids = tok.tokenize(text, context, 77, &report);
     if (!ids) continue;
-    if (ids->size() != 77) std::abort();
+    if (ids->size() != 77 || report.dropped.size() > t2h::TokenizeReport::dropped_limit + 3) std::abort();
     for (int32_t id : *ids)
       if (id < 0 || id >= tok.vocab_size()) std::abort();
+  }
+  // The blocks of a long text: a text, a space and the text again give its ids twice. One
+  // long input in eight: reading it whole three times costs five times the rest.
+  if (size > 1024 && size % 8 == 0) {
+    const std::string twice = std::string(text) + " " + std::string(text);
+    auto once = tok.encode(text);
+    auto both = tok.encode(twice);
+    if (once && (!both || both->size() != 2 * once->size())) std::abort();
   }
   return 0;
 }

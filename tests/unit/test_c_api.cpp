@@ -386,15 +386,32 @@ TEST_CASE("options out of range and bad text are refused with their message") {
   refuses(o, "text is not valid UTF-8: byte 0xFF at offset 0");
 }
 
-TEST_CASE("empty, blank, 100 k-character and emoji text generate") {
+TEST_CASE("empty and blank text are refused; 100 k-character and emoji text generate, with notices") {
   Fixture& f = fixture();
-  const std::string long_text(100000, 'a');
-  for (const char* text : {"", " \t\n ", long_text.c_str(), "\xF0\x9F\xAB\x96 pick up the mug \xF0\x9F\x99\x8C"}) {
-    t2h_generation* g = generate(f.c, short_run(text));
+  for (const char* text : {"", " \t\n "}) {
+    const t2h_generate_options o = short_run(text);
+    t2h_generation* g = nullptr;
+    t2h_error err;
+    CHECK(t2h_generate(f.c, &o, &g, &err) == T2H_INVALID_ARGUMENT);
+    CHECK(g == nullptr);
+    CHECK(std::string(err.message).find("the prompt is empty") != std::string::npos);
+  }
+  const std::string long_text(100000, 'a');  // one word, cut: no known word is left either
+  struct Case {
+    const char* text;
+    bool cut, unknown;
+  };
+  for (const Case& c : {Case{long_text.c_str(), true, true}, Case{"\xF0\x9F\xAB\x96 pick up the mug \xF0\x9F\x99\x8C", false, false},
+                        Case{"\xF0\x9F\xAB\x96 \xF0\x9F\x99\x8C", false, true}}) {
+    t2h_generation* g = generate(f.c, short_run(c.text));
     t2h_generation_info info;
     t2h_error err;
     REQUIRE(t2h_generation_get_info(g, &info, &err) == T2H_OK);
     CHECK(info.frames == 4);
+    std::string notices;
+    for (size_t i = 0; i < t2h_generation_notice_count(g); ++i) notices += t2h_generation_notice(g, i);
+    CHECK((notices.find("was left out") != std::string::npos) == c.cut);
+    CHECK((notices.find("no word the model's vocabulary knows") != std::string::npos) == c.unknown);
     t2h_generation_free(g);
   }
 }

@@ -203,6 +203,9 @@ TEST_CASE("the verbs' words") {
       {"Offer the ball to a friend with the left hand.", t2h::Verb::hand_over},
       {"Hold the mug out to give it to someone.", t2h::Verb::hand_over},
       {"Grab hold of the mug in your right hand and lift it off the table.", t2h::Verb::pick_up},
+      {"Bring the box held in both hands back down onto the table.", t2h::Verb::put_down},
+      {"Tilt the mug in your right hand until the coffee runs out.", t2h::Verb::pour},
+      {"Wave the cylinder up and down quickly in your left hand.", t2h::Verb::shake},
       {"", t2h::Verb::none},
       {"🫖 ☕", t2h::Verb::none},
   };
@@ -210,6 +213,24 @@ TEST_CASE("the verbs' words") {
     const std::string prompt = text, got = t2h::verb_name(t2h::verb_of(text));
     CAPTURE(prompt);
     CHECK(got == t2h::verb_name(verb));
+  }
+}
+
+TEST_CASE("the hands the words name") {
+  const std::pair<const char*, std::optional<t2h::HandType>> cases[] = {
+      {"Give the ball from your left hand to your right hand.", t2h::HandType::both},
+      {"Study the knife from every angle while holding it in your left hand.", t2h::HandType::left},
+      {"Offer the mug to the person across the table with your right hand.", t2h::HandType::right},
+      {"Hold the box in both hands and shake it hard.", t2h::HandType::both},
+      {"Lift the pan with two hands.", t2h::HandType::both},
+      {"Pass the bottle.", t2h::HandType::both},
+      {"Turn right and pick up the mug.", std::nullopt},
+      {"Pick up the mug.", std::nullopt},
+  };
+  for (const auto& [text, hand] : cases) {
+    const std::string prompt = text;
+    CAPTURE(prompt);
+    CHECK(t2h::hand_type_of(text) == hand);
   }
 }
 

@@ -4,10 +4,16 @@
 #include <text2hoi/gltf.hpp>
 #include <text2hoi/mesh_io.hpp>
 
+#include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <string>
 #include <vector>
+
+#include <sys/stat.h>
+#include <unistd.h>
 
 namespace {
 
@@ -89,7 +95,7 @@ TEST_CASE("OBJ: v/vt/vn faces, quads as fans, negative indices, comments") {
 TEST_CASE("OBJ: damage is reported with its line") {
   CHECK(obj("").status().message() == "OBJ: mesh has no vertices");
   CHECK(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\n").status().message() == "OBJ: mesh has no triangles");
-  CHECK(says(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n").status(), "OBJ line 4: face index 4 is out of range (3 vertices so far)"));
+  CHECK(says(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n").status(), "OBJ line 4: face index '4' is out of range (3 vertices so far)"));
   CHECK(says(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n").status(), "bad face index '0'"));
   CHECK(says(obj("v 0 nan 0\n").status(), "OBJ line 1: bad vertex coordinate 'nan'"));
   CHECK(says(obj("v 0 1e39 0\n").status(), "bad vertex coordinate"));
@@ -271,4 +277,190 @@ TEST_CASE("degenerate triangles and non-manifold meshes are accepted") {
   REQUIRE_MESSAGE(m, m.status().message());
   CHECK(m->triangle_count() == 5);
   CHECK(t2h::validate_mesh(*m));
+}
+
+TEST_CASE("a UTF-8 byte-order mark is skipped (OBJ, PLY, GLB's JSON), UTF-16 text refused") {
+  // A tetrahedron whose last vertex no face uses: with the mark read as part of the first
+  // line, vertex 1 was lost and every face silently used the next vertex.
+  const std::string bom = "\xEF\xBB\xBF";
+  const std::string tetra = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 9 9 9\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n";
+  auto m = obj(bom + tetra);
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->vertices == std::vector<float>{0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 9, 9, 9});
+  CHECK(m->triangles == std::vector<uint32_t>{0, 2, 1, 0, 1, 3, 1, 2, 3, 2, 0, 3});
+  CHECK(m->vertices == obj(tetra)->vertices);
+
+  auto p = ply(bom + "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                     "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  REQUIRE_MESSAGE(p, p.status().message());
+  CHECK(p->triangle_count() == 1);
+
+  const std::vector<uint8_t> good = triangle_glb(R"("nodes":[{"mesh":0}])");
+  const size_t json_size = size_t(good[12]) | size_t(good[13]) << 8;
+  std::string json(reinterpret_cast<const char*>(good.data()) + 20, json_size), bin(good.begin() + long(28 + json_size), good.end());
+  auto g = parse(glb(bom + json, bin));
+  REQUIRE_MESSAGE(g, g.status().message());
+  CHECK(g->triangles == std::vector<uint32_t>{0, 1, 2});
+
+  CHECK(says(obj("\xFF\xFEv\0 \0").status(), "UTF-16 text"));
+  CHECK(says(ply("\xFE\xFFply").status(), "UTF-16 text"));
+}
+
+TEST_CASE("PLY: triangle strips, -1 starting a new one, in ASCII and binary") {
+  // igea.ply's layout: one list of strips joined by -1. A square as a strip (0 1 3 2:
+  // triangles 0 1 3 and, turned, 3 1 2), then a strip of the triangle 1 4 3.
+  const std::string head = "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\n"
+                           "element tristrips 1\nproperty list int int vertex_indices\nend_header\n"
+                           "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n";
+  auto m = ply(head + "8 0 1 3 2 -1 1 4 3\n");
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->triangles == std::vector<uint32_t>{0, 1, 3, 3, 1, 2, 1, 4, 3});
+  // The degenerate triangles that stitch strips without a -1 are dropped.
+  m = ply(head + "7 0 1 3 2 2 2 4\n");
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->triangles == std::vector<uint32_t>{0, 1, 3, 3, 1, 2});
+  CHECK(says(ply(head + "3 0 1 7\n").status(), "PLY tristrips 0: vertex index 7 is out of range (5 vertices)"));
+  CHECK(says(ply(head + "3 0 1 -2\n").status(), "vertex index -2 is out of range"));
+
+  // Binary, one strip longer than 2^16 (the old list limit): a zigzag over two rows.
+  const int columns = 40000;
+  std::string s = "ply\nformat binary_little_endian 1.0\nelement vertex " + std::to_string(2 * columns) +
+                  "\nproperty float x\nproperty float y\nproperty float z\nelement tristrips 1\n"
+                  "property list int int vertex_indices\nend_header\n";
+  for (int c = 0; c < columns; ++c)
+    for (float y : {0.f, 1.f}) {
+      put(s, float(c), false), put(s, y, false), put(s, 0.f, false);
+    }
+  put<int32_t>(s, 2 * columns, false);
+  for (int32_t i = 0; i < 2 * columns; ++i) put(s, i, false);
+  m = ply(s);
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->triangle_count() == size_t(2 * columns - 2));
+  CHECK(std::vector<uint32_t>(m->triangles.begin(), m->triangles.begin() + 6) == std::vector<uint32_t>{0, 1, 2, 2, 1, 3});
+}
+
+TEST_CASE("OBJ: line continuations, comments after a statement, indices named as written") {
+  auto m = obj("v 0 0 0\nv 1 0 \\\n  0\nv 1 1 0\nv 0 1 0\nf 1 2 \\\r\n 3 4 # a quad\n");
+  REQUIRE_MESSAGE(m, m.status().message());
+  CHECK(m->vertex_count() == 4);
+  CHECK(m->triangles == std::vector<uint32_t>{0, 1, 2, 0, 2, 3});
+  // A statement over lines 2-3 is reported at line 2; the next line keeps its number.
+  CHECK(says(obj("v 0 0 0\nf 1 \\\n 2 3\nf 1 2 3\n").status(), "OBJ line 2: face index '2' is out of range"));
+  CHECK(says(obj("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\nf 1 2 \\\n 4\n").status(), "OBJ line 5: face index '4'"));
+  CHECK(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 \\")->triangle_count() == 1);  // a '\' on the last line
+  // Numbers past 64 bits, as the file writes them (was 9223372036854775807).
+  CHECK(says(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 100000000000000000000000\n").status(),
+             "OBJ line 4: face index '100000000000000000000000' is out of range (3 vertices so far)"));
+  CHECK(says(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -100000000000000000000000/5\n").status(),
+             "face index '-100000000000000000000000' is out of range"));
+  CHECK(says(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3x\n").status(), "bad face index '3x'"));
+}
+
+namespace {
+
+std::string fixture(const std::string& name) { return std::string(T2H_FIXTURE_DIR) + "/mesh_io_" + name; }
+
+void write_text(const std::string& path, const std::string& text) {
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  REQUIRE(f);
+  std::fwrite(text.data(), 1, text.size(), f);
+  std::fclose(f);
+}
+
+}  // namespace
+
+TEST_CASE("load_mesh streams files in blocks: lines across blocks and longer than one read the same") {
+  // About 3 MiB of OBJ: vertices with long comments, so lines cross the 1 MiB blocks, and one
+  // face longer than a block.
+  std::string text = "\xEF\xBB\xBF";
+  const int ring = 60000;
+  for (int i = 0; i < ring; ++i)
+    text += "v " + std::to_string(std::cos(i * 1e-4)) + " " + std::to_string(std::sin(i * 1e-4)) + " 0.5 # " + std::string(size_t(i % 50), 'x') + "\n";
+  text += "v 0 0 0\nf";
+  for (int i = 1; i <= ring; ++i) text += " " + std::to_string(i) + "/" + std::to_string(i) + "/" + std::to_string(i);
+  text += "\nf -1 1 2";  // no '\n' at the end
+  REQUIRE(text.size() > (size_t(3) << 20));
+  write_text(fixture("stream.obj"), text);
+  auto streamed = t2h::load_mesh(fixture("stream.obj"));
+  auto memory = obj(text);
+  REQUIRE_MESSAGE(streamed, streamed.status().message());
+  REQUIRE_MESSAGE(memory, memory.status().message());
+  CHECK(streamed->vertices == memory->vertices);
+  CHECK(streamed->triangles == memory->triangles);
+  CHECK(streamed->triangle_count() == size_t(ring - 2 + 1));
+  CHECK(streamed->format == t2h::MeshFormat::obj);
+
+  // A binary PLY over several blocks, and an ASCII one.
+  std::string square = binary_square(false);
+  write_text(fixture("square.ply"), square);
+  auto p = t2h::load_mesh(fixture("square.ply"));
+  REQUIRE_MESSAGE(p, p.status().message());
+  CHECK(p->triangles == std::vector<uint32_t>{0, 1, 2, 0, 2, 3});
+  std::string big = "ply\nformat binary_little_endian 1.0\nelement vertex 300000\nproperty float x\nproperty float y\nproperty float z\n"
+                    "element face 299998\nproperty list uchar int vertex_indices\nend_header\n";
+  for (int i = 0; i < 300000; ++i) put(big, float(i), false), put(big, float(i % 2), false), put(big, 0.f, false);
+  for (int32_t i = 0; i + 2 < 300000; ++i) put<uint8_t>(big, 3, false), put(big, i, false), put(big, i + 1, false), put(big, i + 2, false);
+  write_text(fixture("big.ply"), big);
+  p = t2h::load_mesh(fixture("big.ply"));
+  REQUIRE_MESSAGE(p, p.status().message());
+  CHECK(p->triangle_count() == 299998);
+  CHECK(p->triangles[3 * 299997 + 2] == 299999);
+  write_text(fixture("cut.ply"), big.substr(0, big.size() - 3));
+  CHECK(says(t2h::load_mesh(fixture("cut.ply")).status(), "PLY face 299997: truncated or malformed"));
+  write_text(fixture("empty.obj"), "");
+  CHECK(says(t2h::load_mesh(fixture("empty.obj")).status(), "is empty"));
+}
+
+TEST_CASE("load_mesh refuses a FIFO, a device and a folder at once, without waiting for a writer") {
+  const std::string fifo = fixture("fifo.obj");
+  ::unlink(fifo.c_str());
+  REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);
+  const auto start = std::chrono::steady_clock::now();
+  CHECK(says(t2h::load_mesh(fifo).status(), "is a FIFO (named pipe), not a regular file"));
+  CHECK(std::chrono::steady_clock::now() - start < std::chrono::seconds(1));
+  ::unlink(fifo.c_str());
+  const std::string device = fixture("device.obj");
+  ::unlink(device.c_str());
+  REQUIRE(::symlink("/dev/zero", device.c_str()) == 0);
+  CHECK(says(t2h::load_mesh(device).status(), "is a character device, not a regular file"));
+  const std::string folder = fixture("folder.ply");
+  ::mkdir(folder.c_str(), 0700);
+  CHECK(says(t2h::load_mesh(folder).status(), "is a folder, not a regular file"));
+}
+
+TEST_CASE("simplify_mesh keeps at most the triangles asked for, the shape and the top-part labels") {
+  // A sphere of 80 x 160 cells (25 k triangles), its top half labelled as a lid.
+  std::string text;
+  const int rings = 80, segments = 160;
+  for (int r = 0; r <= rings; ++r)
+    for (int c = 0; c < segments; ++c) {
+      const double t = M_PI * r / rings, p = 2 * M_PI * c / segments;
+      text += "v " + std::to_string(std::sin(t) * std::cos(p)) + " " + std::to_string(std::sin(t) * std::sin(p)) + " " +
+              std::to_string(std::cos(t)) + "\n";
+    }
+  for (int r = 0; r < rings; ++r)
+    for (int c = 0; c < segments; ++c) {
+      const int a = r * segments + c + 1, b = r * segments + (c + 1) % segments + 1;
+      text += "f " + std::to_string(a) + " " + std::to_string(a + segments) + " " + std::to_string(b + segments) + "\n";
+      text += "f " + std::to_string(a) + " " + std::to_string(b + segments) + " " + std::to_string(b) + "\n";
+    }
+  auto sphere = obj(text);
+  REQUIRE_MESSAGE(sphere, sphere.status().message());
+  sphere->vertex_top.resize(sphere->vertex_count());
+  for (size_t v = 0; v < sphere->vertex_count(); ++v) sphere->vertex_top[v] = sphere->vertices[3 * v + 2] > 0;
+  for (size_t limit : {size_t(20000), size_t(2000), size_t(200)}) {
+    auto small = t2h::simplify_mesh(*sphere, limit);
+    REQUIRE_MESSAGE(small, small.status().message());
+    CHECK(t2h::validate_mesh(*small));
+    CHECK(small->triangle_count() <= limit);
+    CHECK(small->triangle_count() > limit / 3);  // the finest grid that fits, not a much coarser one
+    CHECK(small->vertex_top.size() == small->vertex_count());
+    for (size_t v = 0; v < small->vertex_count(); ++v) {
+      const float* p = &small->vertices[3 * v];
+      CHECK(std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) > 0.8f);  // still on the sphere, roughly
+      if (small->vertex_top[v]) CHECK(p[2] > 0);
+    }
+  }
+  CHECK(t2h::simplify_mesh(*sphere, 1000000)->triangles == sphere->triangles);  // small enough: as it is
+  CHECK(says(t2h::simplify_mesh(*sphere, 1).status(), "leaves none"));
 }

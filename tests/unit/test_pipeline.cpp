@@ -100,6 +100,7 @@ TEST_CASE("the whole generation matches the PyTorch reference pipeline") {
   int64_t steps_seen = 0;
   t2h::GenerateOptions options = f.options;
   options.settle = false;  // the reference is the release's pipeline
+  options.hand_from_words = false;
   options.progress = [&](int64_t done, int64_t total) {
     CHECK(done == steps_seen + 1);
     CHECK(total == f.model.pipeline().schedule().steps());

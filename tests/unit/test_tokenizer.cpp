@@ -238,3 +238,83 @@ TEST_CASE("tokenizer: load errors name what is wrong") {
   REQUIRE_FALSE(missing);
   CHECK(missing.status().message().find("tokenizer.ggml.model") != std::string::npos);
 }
+
+TEST_CASE("tokenizer: a long text is read in pieces with the ids of the whole, and a 100 k character prompt is fast") {
+  auto tok = t2h::Tokenizer::load(fixture("real"));
+  REQUIRE(tok);
+  // The corpus texts joined by spaces, many times over (pieces end at spaces inside the
+  // texts too): the ids are those of the texts one by one.
+  const std::vector<std::string> texts = strings(fixture("real"), "case.texts");
+  std::string joined;
+  std::vector<int32_t> expected;
+  for (int round = 0; round < 4; ++round)
+    for (const std::string& text : texts) {
+      joined += text + " ";
+      auto e = tok->encode(text);
+      REQUIRE(e);
+      expected.insert(expected.end(), e->begin(), e->end());
+    }
+  REQUIRE(joined.size() > 20000);
+  auto all = tok->encode(joined);
+  REQUIRE_MESSAGE(all, all.status().message());
+  CHECK(*all == expected);
+  auto first = tok->encode(joined, 1000);
+  REQUIRE(first);
+  CHECK(*first == std::vector<int32_t>(expected.begin(), expected.begin() + 1000));
+
+  // 100 k characters of words, of one word, of emoji, of entities: well under a second
+  // each (a 100 k input took 19 s in the fuzzer's build before), invalid UTF-8 at the end
+  // still found.
+  std::string words, emoji, entities;
+  while (words.size() < 100000) words += "pick up the mug and pour the water ";
+  while (emoji.size() < 100000) emoji += "\xF0\x9F\xAB\x96 ";
+  while (entities.size() < 100000) entities += "&amp;lt;&#x41; ";
+  for (const std::string& text : {words, std::string(100000, 'a'), emoji, entities}) {
+    const auto start = std::chrono::steady_clock::now();
+    auto ids = tok->tokenize(text, 22, 77);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    REQUIRE(ids);
+    CHECK(s < 1.0);
+    CHECK_FALSE(tok->tokenize(text + "\xFF", 22, 77));
+  }
+}
+
+TEST_CASE("tokenizer: the report names the words cut at the context and counts the known ones") {
+  auto tok = t2h::Tokenizer::load(fixture("real"));
+  REQUIRE(tok);
+  const std::string head = "Pick up the mug with your right hand, lift it to your mouth, drink from it, and then";
+  t2h::TokenizeReport a, b, c;
+  auto ia = tok->tokenize(head + " put it down.", 22, 77, &a);
+  auto ib = tok->tokenize(head + " pass it to the left hand with both hands.", 22, 77, &b);
+  REQUIRE((ia && ib));
+  CHECK(*ia == *ib);  // the release's context: the ends never reach the model
+  CHECK(a.dropped.find("put it down.") != std::string::npos);
+  CHECK(b.dropped.find("pass it to the left hand with both hands.") != std::string::npos);
+  CHECK(a.known_words >= 10);
+  auto ic = tok->tokenize("Pick up the mug.", 22, 77, &c);
+  REQUIRE(ic);
+  CHECK(c.dropped.empty());
+  CHECK(c.known_words == 4);
+  // A long tail is shortened; a text of 20 tokens exactly drops nothing.
+  t2h::TokenizeReport d;
+  REQUIRE(tok->tokenize(head + " " + std::string(5000, 'x') + " y", 22, 77, &d));
+  CHECK(d.dropped.size() <= t2h::TokenizeReport::dropped_limit + 3);
+  CHECK(d.dropped.substr(d.dropped.size() - 3) == "\xE2\x80\xA6");
+  std::string twenty;
+  for (int i = 0; i < 20; ++i) twenty += "mug ";
+  REQUIRE(tok->tokenize(twenty, 22, 77, &d));
+  CHECK(d.dropped.empty());
+  REQUIRE(tok->tokenize(twenty + "cup", 22, 77, &d));
+  CHECK(d.dropped == "cup");
+  // No word the vocabulary knows: emoji, symbols, control characters.
+  for (const char* text : {"\xF0\x9F\xAB\x96 \xE2\x98\x95 \xF0\x9F\x99\x8C", "!!! ???", "\x01\x02\x1b[1m", "123"}) {
+    t2h::TokenizeReport r;
+    REQUIRE(tok->tokenize(text, 22, 77, &r));
+    CHECK_MESSAGE(r.known_words == 0, shown(text));
+  }
+  CHECK(t2h::Tokenizer::blank(""));
+  CHECK(t2h::Tokenizer::blank(" \t\n\xE3\x80\x80"));  // U+3000 is whitespace too
+  CHECK_FALSE(t2h::Tokenizer::blank("\x01"));
+  CHECK_FALSE(t2h::Tokenizer::blank(" a "));
+  CHECK_FALSE(t2h::Tokenizer::blank("\xFF"));
+}

@@ -266,7 +266,7 @@ class WasmModel {
   // arrays or null), format ("obj", "ply", "glb" or "" for a mesh built in memory), up
   // ("" = by format), units ("" = automatic), fit (0 = none), keepPlacement (placement.hpp),
   // seed (decimal string), frames, hand ("" = from the text), steps,
-  // sampler, ddimEta, guidance, refine, settle, threads (1 … the module's workers + 1; index.js
+  // sampler, ddimEta, guidance, refine, settle, handByClip, threads (1 … the module's workers + 1; index.js
   // caps it), progress (a function returning true to go on).
   val generate(const val& o, WasmGeneration& out) const {
     out = WasmGeneration();
@@ -297,6 +297,7 @@ class WasmModel {
     options.guidance = o["guidance"].as<float>();
     options.refine = o["refine"].as<bool>();
     options.settle = o["settle"].as<bool>();
+    options.hand_from_words = !o["handByClip"].as<bool>();
     // The single-threaded build starts no thread whatever this says (T2H_NO_THREADS).
     options.threads = o["threads"].as<int>();
     const val progress = o["progress"];

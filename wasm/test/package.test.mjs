@@ -146,6 +146,36 @@ test('GLB and JSON export, a mesh given as typed arrays', () => {
   assert.equal(model.handFaces('right').length % 3, 0);
 });
 
+test('a mesh in centimetres, y up, is placed as the native build places it', async () => {
+  const box = model.objectMesh(request.object);
+  // The catalogue mesh (metres, z up) written as a y-up file in centimetres: (x, y, z) → 100 (x, z, −y).
+  const vertices = new Float32Array(box.vertices.length);
+  for (let i = 0; i < vertices.length; i += 3) vertices.set([box.vertices[i] * 100, box.vertices[i + 2] * 100, -box.vertices[i + 1] * 100], i);
+  const placed = model.placeMesh({ vertices, triangles: box.triangles, format: 'obj' });
+  assert.equal(placed.placement.scale, 0.01);
+  assert.deepEqual([...placed.placement.rotation], [1, 0, 0, 0, 0, -1, 0, 1, 0]);
+  assert.match(placed.placement.notice, /turned \+y up .* read as centimetres/);
+  let lowest = Infinity;
+  for (let i = 2; i < placed.vertices.length; i += 3) lowest = Math.min(lowest, placed.vertices[i]);
+  assert.ok(Math.abs(lowest) < 1e-6, `on the table: lowest z ${lowest}`);
+  const g = model.generate({ ...request, object: { vertices, triangles: box.triangles, format: 'obj' }, steps: 2, frames: 4 });
+  assert.equal(g.object.placement.scale, 0.01);
+  assert.ok(g.notices.includes(placed.placement.notice), `the notices: ${g.notices}`);
+  assert.ok(['pick_up', 'none'].includes(g.verb));
+  g.dispose();
+  assert.throws(() => model.placeMesh({ vertices, triangles: box.triangles, up: 'sideways' }), /an up axis is x, y, z/);
+  assert.throws(() => model.placeMesh({ vertices, triangles: box.triangles, fit: '5' }), /fit must be a number/);
+});
+
+test('the words past the model\'s context are named, an empty prompt refused', () => {
+  const long = `${request.text} ${'and then shake it again '.repeat(20)}`;
+  const g = model.generate({ ...request, text: long, steps: 2, frames: 4 });
+  assert.ok(g.notices.some((n) => /tokens of text .* so "[^"]*shake it again[^"]*" was left out/.test(n)), `the notices: ${g.notices}`);
+  g.dispose();
+  for (const text of ['', ' \t\n '])
+    assert.throws(() => model.generate({ ...request, text }), (e) => e instanceof t2h.Text2HOIError && /the prompt is empty/.test(e.message));
+});
+
 test('bad input throws with the library\'s message', async () => {
   const { Text2HOIError, loadModel, parseMesh } = t2h;
   const fails = (code, pattern) => (e) => e instanceof Text2HOIError && e.code === code && pattern.test(e.message);
@@ -165,7 +195,7 @@ test('bad input throws with the library\'s message', async () => {
     /vertices must be a Float32Array/);
   assert.throws(() => model.generate({ ...request, object: { vertices: new Float32Array(9), triangles: Uint32Array.of(0, 1, 7) } }),
     fails('invalid argument', /triangle 0 uses vertex 7 of 3/));
-  await assert.rejects(parseMesh(new TextEncoder().encode('v 0 0 0\nf 1 2 3\n'), 'obj'), fails('format error', /OBJ line 2: face index 2 is out of range/));
+  await assert.rejects(parseMesh(new TextEncoder().encode('v 0 0 0\nf 1 2 3\n'), 'obj'), fails('format error', /OBJ line 2: face index '2' is out of range/));
 });
 
 test('hostile input: detached buffers, lone surrogates, numbers out of range, wrong types', async () => {

@@ -154,5 +154,14 @@ test('without COOP/COEP the page falls back to one thread and still generates', 
   await page.waitForFunction(() => /Done|error/i.test(document.getElementById('status').textContent), null, { timeout: 300_000 });
   assert.equal(await page.textContent('#status'), 'Done: playing.');
   t.diagnostic(`generation in the page without isolation (2 steps): ${((Date.now() - started) / 1000).toFixed(1)} s; ${await page.textContent('#summary')}`);
+  assert.equal(await page.$$eval('#notices li', (l) => l.length), 0, 'no notices for a plain prompt');
+  // A blank prompt is refused before any work; words past the model's context are named.
+  await page.fill('#prompt', '  \n ');
+  await page.click('#generate');
+  assert.match(await page.textContent('#status'), /The prompt is empty/);
+  await page.fill('#prompt', 'Pick up the mug with your right hand, lift it to your mouth, drink from it, and then put it down.');
+  await page.click('#generate');
+  await page.waitForFunction(() => /Done|error/i.test(document.getElementById('status').textContent), null, { timeout: 300_000 });
+  assert.match(await page.textContent('#notices'), /", and then put it down\." was left out/);
   assert.deepEqual(problems, [], 'no console errors');
 });

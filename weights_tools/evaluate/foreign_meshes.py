@@ -59,6 +59,13 @@ class ForeignMesh:
         return ((self.twin.astype(np.float64) @ UP[self.up]) / self.unit + self.offset).astype(np.float32)
 
     @property
+    def stated(self):
+        """The CLI options a user states for this file: its up axis when it is not its format's
+        default (+y for all three), its unit when it is inches (which the CLI never guesses)."""
+        out = [] if self.up == "+y" else ["--up", self.up.lstrip("+")]
+        return out + (["--units", "in"] if self.unit == 0.0254 else [])
+
+    @property
     def filename(self):
         return f"{self.name}.{'ply' if self.fmt.startswith('ply') else self.fmt}"
 

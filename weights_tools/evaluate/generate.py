@@ -1,7 +1,7 @@
 """Running ``text2hoi generate`` for held-out items, a few processes at a time.
 
     objects = ObjectArguments("model.t2h.gguf", data, tmpdir)
-    runs = [Run(text, objects.argument(k), seed, json_path), ...]
+    runs = [Run(text, objects.argument(k), seed, json_path, objects.options(k)), ...]
     seconds = run_all("build/text2hoi", "model.t2h.gguf", runs, processes=2, options=["--steps", "50"])
 
 A Run's object None leaves the CLI to choose it from the text; its ``options`` are extra
@@ -39,6 +39,11 @@ class ObjectArguments:
         names = list(f.value("text2hoi.objects.names")) if "text2hoi.objects.names" in f.metadata else []
         self.catalogue = [(n, f.tensor(f"objects.{n}.vertices")) for n in names if f"objects.{n}.vertices" in f.tensors]
         self.data, self.tmpdir, self.done = data, tmpdir, {}
+
+    def options(self, k):
+        """The CLI options object k's argument needs: an OBJ written from the split is in the
+        model's frame already (metres, z up, where the split puts it): --keep-placement."""
+        return [] if self.argument(k) in {n for n, _ in self.catalogue} else ["--keep-placement"]
 
     def argument(self, k):
         """The catalogue name with object k's mesh, else the path of its OBJ."""

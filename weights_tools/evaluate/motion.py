@@ -99,10 +99,13 @@ def from_generation(gen, hands, rotation, names, key="params"):
     """A generation (``read_generation``) as a Sequence named by ``names`` ((verb, category,
     size), e.g. ``labels`` of the held-out item it was generated for): ``key``
     "params" (the output: refined, then settled), "refined" (the refiner's, what --no-settle
-    gives) or "coarse" (the sampler's, what --no-refine --no-settle gives). The output
-    hands' joints must equal the JSON's (our hand layer is the CLI's)."""
+    gives) or "coarse" (the sampler's, what --no-refine --no-settle gives), with the object
+    path those give: the held one for "params", the sampler's ("coarse", when the JSON has
+    it) for the others. The output hands' joints must equal the JSON's (our hand layer is
+    the CLI's)."""
     x_hands = {side: np.asarray(gen[side][key], dtype=np.float64) for side, _, _ in SIDES if side in gen}
-    seq = _sequence(names, np.asarray(gen["object"]["params"], dtype=np.float64), x_hands, hands, rotation, {})
+    obj = gen["object"]["params" if key == "params" or "coarse" not in gen["object"] else "coarse"]
+    seq = _sequence(names, np.asarray(obj, dtype=np.float64), x_hands, hands, rotation, {})
     if key == "params":
         for side in x_hands:
             _, joints = hands[side].forward(seq.rot[side], seq.wrist[side], vertices=np.zeros(0, dtype=np.int64))

@@ -148,11 +148,13 @@ def _rot6d_to_rotmat(x):
     return rot6d_to_rotmat(torch.as_tensor(np.asarray(x, dtype=np.float64))).numpy()
 
 
-def interaction_frames(mesh, x_obj, x_hands, hands, frames=6, size=(240, 240), follow=True, rotation="direct"):
+def interaction_frames(mesh, x_obj, x_hands, hands, frames=6, size=(240, 240), follow=True, rotation="direct", view=None):
     """Images of ``frames`` evenly spaced frames of an interaction on a table: the object
     ``mesh`` = (vertices, faces, top-part labels) posed by x_obj [L, 9 | 10] (p' = R p + t,
     or R^T with rotation "transpose"; the top part first turned by the angle), hands
-    {side: x [L, 99]} posed by ``hands`` (hand.load_hands()). Frame numbers drawn in."""
+    {side: x [L, 99]} posed by ``hands`` (hand.load_hands()). Frame numbers drawn in. The
+    camera follows the object, or with follow=False looks at ``view`` = (centre, scale) (the
+    default: the table in front of the person, scale 1), from the same direction."""
     verts, faces, part = mesh
     x_obj = np.asarray(x_obj, dtype=np.float64)
     length = len(x_obj)
@@ -178,8 +180,9 @@ def interaction_frames(mesh, x_obj, x_hands, hands, frames=6, size=(240, 240), f
             rot = _rot6d_to_rotmat(x[f, 3:].reshape(16, 6))
             hv, _ = h.forward(rot[None], (x[f, :3] + h.joints[0])[None])
             meshes.append((hv[0], h.faces, rgb))
-        centre = x_obj[f, :3] * 0.6 + np.array([0.0, -0.1, 0.06]) if follow else np.array([0.0, -0.05, 0.12])
-        img = render(meshes, eye=centre + np.array([0.34, -0.46, 0.30]), target=centre, size=size)
+        centre, scale = (x_obj[f, :3] * 0.6 + np.array([0.0, -0.1, 0.06]), 1.0) if follow else \
+            view if view is not None else (np.array([0.0, -0.05, 0.12]), 1.0)
+        img = render(meshes, eye=centre + scale * np.array([0.34, -0.46, 0.30]), target=centre, size=size)
         label(img, f"{f}")
         out.append(img)
     return out

@@ -714,5 +714,39 @@ class InspectCli(TempDirTest):
         self.assertIn("magic", r.stderr)
 
 
+class Amend(TempDirTest):
+    def test_metadata_added_and_replaced_tensor_bytes_kept(self):
+        data = self.write(small_writer())
+        src = self.dir / "t.t2h.gguf"
+        out = self.dir / "amended.t2h.gguf"
+        before = g.read(src)
+        after = g.amend(src, out, {"test.count": ("u32", 7), "test.new": (("array", "f32"), [0.0, -0.4, 0.44])})
+        self.assertTrue(after.checksum_ok)
+        self.assertEqual(after.value("test.count"), 7)
+        self.assertEqual(after.value("test.new"), [0.0, np.float32(-0.4).item(), np.float32(0.44).item()])
+        self.assertEqual(list(after.tensors), list(before.tensors))
+        for name in before.tensors:
+            self.assertEqual(after.raw(name), before.raw(name), name)
+        self.assertEqual(after.value("text2hoi.provenance.date"), before.value("text2hoi.provenance.date"))
+        self.assertEqual(src.read_bytes(), data, "the source is left as it was")
+
+    def test_in_place_and_owned_keys_refused(self):
+        self.write(small_writer())
+        src = self.dir / "t.t2h.gguf"
+        g.amend(src, src, {"test.flag": ("bool", True)})
+        self.assertTrue(g.read(src).value("test.flag"))
+        with self.assertRaises(ValueError):
+            g.amend(src, self.dir / "never.t2h.gguf", {"general.name": ("string", "x")})
+        self.assertFalse((self.dir / "never.t2h.gguf").exists())
+
+    def test_command_line(self):
+        self.write(small_writer())
+        src, out = self.dir / "t.t2h.gguf", self.dir / "cli.t2h.gguf"
+        subprocess.run([sys.executable, str(TOOLS / "t2h_gguf.py"), "amend", str(src), str(out), "--string", "test.origin=base",
+                        "--f32", "test.height=0.5"], check=True)
+        f = g.read(out)
+        self.assertEqual((f.value("test.origin"), f.value("test.height")), ("base", 0.5))
+
+
 if __name__ == "__main__":
     unittest.main()
