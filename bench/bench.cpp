@@ -8,6 +8,10 @@
 //   clip_encode           tokenizer + CLIP text tower of PROMPT
 //   denoiser_step_100     one Denoiser::denoise, 100 valid frames, both hands (prepared once)
 //   denoiser_step_150     the same at 150 frames (max_frames when the model has fewer)
+//   stage_step_150        one step of t2h::sample at 150 frames, both hands, through the
+//                         stage classes alone (WeightFile, Denoiser::load, Schedule::load;
+//                         no Model), timed first in the process (the per-step times of
+//                         one R+1-step run, its first step left out)
 //   generation            Model::generate: both hands, 150 frames, K diffusion steps
 //                         (default: all of the schedule's, 1000), refiner on
 //   refiner               Refiner::refine, both hands, 150 frames (the network only)
@@ -159,6 +163,41 @@ int run(const Options& opt) {
     std::fprintf(stderr, "t2h_bench: %s\n", s.message().c_str());
     return 1;
   };
+  // Every stage below runs on one pool of N threads (1 in a WebAssembly build without
+  // pthreads), the generation too.
+  const int requested = opt.threads > 0 ? opt.threads : logical_cpus();
+  t2h::ThreadPool pool(requested);
+  const t2h::ParallelScope parallel(pool);
+
+  // The sampler through the stage classes, before anything else has run in this process
+  // (nothing the other rows leave behind, a grown heap or warm buffers, helps it).
+  Row stage_step{"stage_step_150", "", {}, 0};
+  {
+    t2h::Result<t2h::WeightFile> file = t2h::WeightFile::open(opt.model);
+    if (!file) return fail(file.status());
+    t2h::Result<t2h::Denoiser> denoiser = t2h::Denoiser::load(*file);
+    if (!denoiser) return fail(denoiser.status());
+    t2h::Result<t2h::Schedule> schedule = t2h::Schedule::load(*file);
+    if (!schedule) return fail(schedule.status());
+    const t2h::DenoiserSizes& s = denoiser->sizes();
+    const int64_t L = std::min<int64_t>(150, s.max_frames);
+    stage_step.label = "sampler step, " + std::to_string(L) + " frames, stage classes";
+    const std::vector<float> text = normal_values(8, size_t(s.text_features), 0.1f), object = normal_values(9, size_t(s.object_condition), 0.1f);
+    std::vector<float> motion(size_t(s.motion_size()));
+    t2h::SamplerOptions sampling;
+    sampling.steps = std::max(2, opt.repeats + 1);
+    auto last = std::chrono::steady_clock::now();
+    sampling.progress = [&](int64_t done, int64_t) {
+      const auto now = std::chrono::steady_clock::now();
+      if (done > 1) stage_step.ms.push_back(std::chrono::duration<double, std::milli>(now - last).count());
+      last = now;
+      return true;
+    };
+    if (t2h::Status s = t2h::sample(*denoiser, *schedule, {text.data(), object.data(), L, true, true}, sampling, motion.data()); !s)
+      return fail(s.with_context(stage_step.label));
+    stage_step.flops = denoiser_step_flops(s, L, 2);
+  }
+
   t2h::Result<t2h::Model> model = t2h::Model::open(opt.model);
   if (!model) return fail(model.status());
   const t2h::Pipeline& p = model->pipeline();
@@ -166,11 +205,6 @@ int run(const Options& opt) {
   const t2h::RefinerConfig& rc = p.refiner().config();
   const int64_t frames = std::min<int64_t>(150, sizes.max_frames);
   const int64_t L100 = std::min<int64_t>(100, sizes.max_frames);
-  // Every stage below runs on one pool of N threads (1 in a WebAssembly build without
-  // pthreads), the generation too.
-  const int requested = opt.threads > 0 ? opt.threads : logical_cpus();
-  t2h::ThreadPool pool(requested);
-  const t2h::ParallelScope parallel(pool);
 
   // The object of the generation: a mesh file, a catalogue name, or the first catalogue
   // object with a mesh.
@@ -200,7 +234,7 @@ int run(const Options& opt) {
   const int64_t steps = gen.steps == 0 ? p.schedule().steps() : gen.steps;
 
   std::vector<Row> rows;
-  rows.reserve(8);  // references to rows stay valid while the next one is added
+  rows.reserve(16);  // references to rows stay valid while the next one is added
   auto add = [&](const char* key, const std::string& label) -> Row& {
     rows.push_back(Row{key, label, {}, 0});
     return rows.back();
@@ -237,6 +271,7 @@ int run(const Options& opt) {
     if (!status) return fail(status);
     r.flops = denoiser_step_flops(sizes, L, 2);
   }
+  rows.push_back(stage_step);
 
   // The whole generation.
   {

@@ -235,7 +235,8 @@ if(T2H_PARITY_TESTS)
     add_test(NAME bench_reference COMMAND ${PY} ${TOOLS}/bench_reference.py ${BENCH_ARGS} --json ${BENCH}/pytorch.json)
     add_test(NAME bench_table COMMAND ${PY} ${PROJECT_SOURCE_DIR}/bench/compare.py ${BENCH})
     set_tests_properties(bench_cpp bench_reference PROPERTIES FIXTURES_REQUIRED e2e_small PASS_REGULAR_EXPRESSION "${BENCH_ROWS}")
-    set_tests_properties(bench_cpp PROPERTIES FIXTURES_SETUP bench_cpp)
+    string(REPLACE "generation, 2 steps" "sampler step, 150 frames, stage classes.*generation, 2 steps" BENCH_CPP_ROWS "${BENCH_ROWS}")
+    set_tests_properties(bench_cpp PROPERTIES FIXTURES_SETUP bench_cpp PASS_REGULAR_EXPRESSION "${BENCH_CPP_ROWS}")
     set_tests_properties(bench_reference PROPERTIES FIXTURES_SETUP bench_reference)
     set_tests_properties(bench_table PROPERTIES FIXTURES_REQUIRED "bench_cpp;bench_reference"
       PASS_REGULAR_EXPRESSION "${BENCH_ROWS}.*target: generation.*target: denoiser step")
@@ -273,6 +274,11 @@ if(T2H_PARITY_TESTS)
   t2h_unit_test(test_c_api unit/test_c_api.cpp)
   add_test(NAME c_api COMMAND test_c_api)
   set_tests_properties(c_api PROPERTIES FIXTURES_REQUIRED demo_model)
+  if(NOT T2H_SANITIZE AND NOT T2H_TSAN)  # they replace malloc themselves
+    # No allocation in the diffusion step loop through any entry point (issue #35).
+    t2h_unit_test(test_step_allocations unit/test_step_allocations.cpp)
+    add_test(NAME step_allocations COMMAND test_step_allocations)
+  endif()
   if(T2H_BUILD_EXAMPLES)
     # Each example as a user runs it, a few frames long; the C one's GLB through the validator.
     set(EX ${T2H_FIXTURES}/examples)

@@ -93,17 +93,18 @@ inline void self_attention(const AttentionWeights& w, const float* x, int64_t n,
   // Per sequence and head, Q, K and V are column blocks: strided maps, so both products
   // are GEMMs. The (sequence, head) pairs are independent: they run on the thread pool
   // (parallel.hpp), each with its own block of scores.
-  using Block = Eigen::Map<const RowMatrix, 0, Eigen::OuterStride<>>;
-  using OutBlock = Eigen::Map<RowMatrix, 0, Eigen::OuterStride<>>;
+  using Block = detail::StridedMap;
   const float scale = 1.f / std::sqrt(static_cast<float>(hd));
-  detail::parallel_for(sequences * w.heads, [&](int64_t piece) {
+  detail::GemmScratch& gemm = detail::GemmScratch::of_this_thread();
+  gemm.reserve(n, m, hd);  // Q Kᵀ
+  gemm.reserve(n, hd, m);  // scores V
+  detail::parallel_for_slots(sequences * w.heads, [&](int64_t piece, int slot) {
     const int64_t b = piece / w.heads, h = piece % w.heads;
     float* head_scores = scratch.scores.data() + piece * n * m;
-    MatrixMap scores(head_scores, n, m);
     const float* keys = kv + b * m * kv_stride;
     const Block Q(scratch.qkv.data() + b * n * 3 * d + h * hd, n, hd, Eigen::OuterStride<>(3 * d));
     const Block K(keys + h * hd, m, hd, Eigen::OuterStride<>(kv_stride)), V(keys + d + h * hd, m, hd, Eigen::OuterStride<>(kv_stride));
-    scores.noalias() = Q * K.transpose();
+    detail::product_nt(detail::StridedOut(head_scores, n, m, Eigen::OuterStride<>(m)), Q, K, false, gemm.slot(slot));
     int64_t visible = m;  // keys query i sees: all, or with the causal mask those j <= i
     if (mask.causal) visible = 0;
     for (int64_t i = 0; i < n; ++i) {
@@ -115,7 +116,8 @@ inline void self_attention(const AttentionWeights& w, const float* x, int64_t n,
       detail::ArrayMap(s, visible) *= scale;
       softmax(s, visible);
     }
-    OutBlock(scratch.context.data() + b * n * d + h * hd, n, hd, Eigen::OuterStride<>(d)).noalias() = scores * V;
+    detail::product_nn(detail::StridedOut(scratch.context.data() + b * n * d + h * hd, n, hd, Eigen::OuterStride<>(d)),
+                       Block(head_scores, n, m, Eigen::OuterStride<>(m)), V, false, gemm.slot(slot));
   });
   linear(scratch.context.data(), sequences * n, w.out_proj_weight, w.out_proj_bias.data, out);
 }

@@ -88,7 +88,7 @@ struct DenoiserCondition {
 };
 
 // Per-generation state and buffers of one denoise() caller; reused across steps so that
-// the step loop does not allocate (Eigen's GEMM may still use its own blocking space).
+// the step loop does not allocate.
 class DenoiserWorkspace {
  public:
   int64_t tokens() const { return tokens_; }  // sequence length; 0 until prepared

@@ -30,6 +30,8 @@ using ConstMatrixMap = Eigen::Map<const RowMatrix>;
 
 namespace detail {
 using ArrayMap = Eigen::Map<Eigen::ArrayXf>;
+using StridedMap = Eigen::Map<const RowMatrix, 0, Eigen::OuterStride<>>;
+using StridedOut = Eigen::Map<RowMatrix, 0, Eigen::OuterStride<>>;
 
 // Products of at least this many multiply-adds are cut into blocks of output columns
 // (128, or 256 from 1024 columns on: each block packs A again, so wide products take
@@ -37,33 +39,129 @@ using ArrayMap = Eigen::Map<Eigen::ArrayXf>;
 // the result is the same whatever the number of threads (parallel.hpp).
 constexpr int64_t parallel_gemm_macs = int64_t(1) << 21;
 inline int64_t gemm_column_block(int64_t n) { return n >= 1024 ? 256 : 128; }
+
+// Eigen's GEMM packs its operands into buffers it allocates on every call (on the heap
+// beyond 128 KB), so a step loop would allocate and free on each product: with glibc's
+// default thresholds each one is an mmap and its page faults (the per-stage API ran at
+// half speed). Here the same kernels run on buffers made ready before the pieces run
+// and only ever grown, with the block sizes Eigen's own gemm_blocking_space computes:
+// the same blocking, so the same bits, and no allocation once a stage has run each of
+// its product shapes once.
+
+// Eigen's blocking of C [rows, cols] (row-major) = A [rows, depth] · B on one thread. A
+// row-major C is computed as the column-major Cᵀ = Bᵀ Aᵀ, hence the swap.
+struct GemmBlockSizes {
+  Eigen::Index kc, mc, nc;
+  GemmBlockSizes(Eigen::Index rows, Eigen::Index cols, Eigen::Index depth) : kc(depth), mc(cols), nc(rows) {
+    Eigen::internal::computeProductBlockingSizes<float, float, 1>(kc, mc, nc, Eigen::Index(1));
+  }
+};
+
+// The packing buffers of one thread's products.
+struct PackingBuffers {
+  using Buffer = std::vector<float, Eigen::aligned_allocator<float>>;
+  Buffer a, b;
+  void fit(const GemmBlockSizes& s) {
+#ifndef EIGEN_USE_BLAS  // else Eigen hands float GEMMs to sgemm_ (the WebAssembly build's), which packs on its own
+    grow(a, s.mc * s.kc);
+    grow(b, s.kc * s.nc);
+#else
+    (void)s;
+#endif
+  }
+  static void grow(Buffer& buffer, Eigen::Index size) {
+    if (buffer.size() < static_cast<size_t>(size)) buffer = Buffer(static_cast<size_t>(size));
+  }
+};
+
+class GemmBlocking : public Eigen::internal::level3_blocking<float, float> {
+ public:
+  GemmBlocking(const GemmBlockSizes& sizes, PackingBuffers& buffers) {
+    buffers.fit(sizes);
+    m_kc = sizes.kc;
+    m_mc = sizes.mc;
+    m_nc = sizes.nc;
+    m_blockA = buffers.a.data();
+    m_blockB = buffers.b.data();
+  }
+};
+
+// The packing buffers of the products one thread starts: a set per slot of its pool
+// (parallel_for_slots), so the pieces of a product, on whichever threads they run, use
+// buffers this thread made ready before they started.
+class GemmScratch {
+ public:
+  static GemmScratch& of_this_thread() {
+    thread_local GemmScratch scratch;
+    return scratch;
+  }
+  // Every slot of this thread's pool made ready for a product of this shape.
+  void reserve(Eigen::Index rows, Eigen::Index cols, Eigen::Index depth) {
+    slots_.resize(std::max(slots_.size(), static_cast<size_t>(parallel_slots())));
+    const GemmBlockSizes sizes(rows, cols, depth);
+    for (PackingBuffers& buffers : slots_) buffers.fit(sizes);
+  }
+  PackingBuffers& slot(int slot) { return slots_[static_cast<size_t>(slot)]; }
+
+ private:
+  std::vector<PackingBuffers> slots_;
+};
+
+// C (+)= A · B for strided row-major maps C [m,n], A [m,k] and B [k,n], where B is a
+// row-major map or the transpose of one (b_order says which storage B has), exactly as
+// `C.noalias() (+)= A * B` computes it: Eigen's choice between a coefficient-wise
+// product (tiny sizes) and GEMV (a vector result) is kept, neither of which allocates;
+// the GEMMs pack into `buffers`.
+template <int b_order, class B>
+void product(StridedOut C, const StridedMap& A, const B& b, bool accumulate, PackingBuffers& buffers) {
+  const Eigen::Index rows = C.rows(), cols = C.cols(), depth = A.cols();
+  const bool coefficient_wise = rows + cols + depth < EIGEN_GEMM_TO_COEFFBASED_THRESHOLD && depth > 0;
+  if (coefficient_wise || rows == 1 || cols == 1 || depth == 0) {
+    if (accumulate)
+      C.noalias() += A * b;
+    else
+      C.noalias() = A * b;
+    return;
+  }
+  if (!accumulate) C.setZero();
+  GemmBlocking blocking(GemmBlockSizes(rows, cols, depth), buffers);
+  Eigen::internal::general_matrix_matrix_product<Eigen::Index, float, Eigen::RowMajor, false, float, b_order, false,
+                                                 Eigen::RowMajor, 1>::run(rows, cols, depth, A.data(), A.outerStride(), b.data(),
+                                                                          b.outerStride(), C.data(), 1, C.outerStride(), 1.f, blocking);
+}
+
+// C (+)= A · Bᵀ and C (+)= A · B on strided maps.
+inline void product_nt(StridedOut C, const StridedMap& A, const StridedMap& B, bool accumulate, PackingBuffers& buffers) {
+  product<Eigen::ColMajor>(C, A, B.transpose(), accumulate, buffers);
+}
+inline void product_nn(StridedOut C, const StridedMap& A, const StridedMap& B, bool accumulate, PackingBuffers& buffers) {
+  product<Eigen::RowMajor>(C, A, B, accumulate, buffers);
+}
 }  // namespace detail
 
 // C[m,n] = A[m,k] · B[n,k]ᵀ (+ C when accumulate). B is a PyTorch-layout weight.
 inline void gemm_nt(const float* a, const float* b, float* c, int64_t m, int64_t n, int64_t k, bool accumulate = false) {
+  using detail::StridedMap;
   const int64_t width = detail::gemm_column_block(n);
   const int64_t blocks = m * n * k >= detail::parallel_gemm_macs ? (n + width - 1) / width : 1;
-  ConstMatrixMap A(a, m, k);
-  detail::parallel_for(blocks, [&](int64_t block) {
+  const StridedMap A(a, m, k, Eigen::OuterStride<>(k));
+  detail::GemmScratch& scratch = detail::GemmScratch::of_this_thread();
+  scratch.reserve(m, blocks == 1 ? n : width, k);
+  if (blocks > 1 && n % width != 0) scratch.reserve(m, n % width, k);  // the last, narrower piece
+  detail::parallel_for_slots(blocks, [&](int64_t block, int slot) {
     const int64_t first = block * width, cols = blocks == 1 ? n : std::min(width, n - first);
-    using Columns = Eigen::Map<RowMatrix, 0, Eigen::OuterStride<>>;
-    Columns C(c + first, m, cols, Eigen::OuterStride<>(n));
-    const ConstMatrixMap B(b + first * k, cols, k);
-    if (accumulate)
-      C.noalias() += A * B.transpose();
-    else
-      C.noalias() = A * B.transpose();
+    detail::product_nt(detail::StridedOut(c + first, m, cols, Eigen::OuterStride<>(n)), A,
+                       StridedMap(b + first * k, cols, k, Eigen::OuterStride<>(k)), accumulate, scratch.slot(slot));
   });
 }
 
 // C[m,n] = A[m,k] · B[k,n] (+ C when accumulate).
 inline void gemm_nn(const float* a, const float* b, float* c, int64_t m, int64_t n, int64_t k, bool accumulate = false) {
-  ConstMatrixMap A(a, m, k), B(b, k, n);
-  MatrixMap C(c, m, n);
-  if (accumulate)
-    C.noalias() += A * B;
-  else
-    C.noalias() = A * B;
+  using detail::StridedMap;
+  detail::GemmScratch& scratch = detail::GemmScratch::of_this_thread();
+  scratch.reserve(m, n, k);
+  detail::product_nn(detail::StridedOut(c, m, n, Eigen::OuterStride<>(n)), StridedMap(a, m, k, Eigen::OuterStride<>(k)),
+                     StridedMap(b, k, n, Eigen::OuterStride<>(n)), accumulate, scratch.slot(0));
 }
 
 // torch.nn.functional.linear: y[n,out] = x[n,in] · weight[out,in]ᵀ + bias[out]

@@ -55,8 +55,17 @@ class ThreadPool {
   // one; the other pieces still run).
   template <class Task>
   void parallel_for(int64_t count, Task&& task) {
+    parallel_for_slots(count, [&task](int64_t i, int) { task(i); });
+  }
+
+  // The same with task(i, slot), where slot (0 … threads()−1) names the thread that runs
+  // piece i: pieces running at the same time have different slots, so scratch space
+  // indexed by slot, made ready before the call, needs no lock. Pieces run in order on
+  // the calling thread (busy or nested) all have slot 0.
+  template <class Task>
+  void parallel_for_slots(int64_t count, Task&& task) {
     using Plain = std::remove_reference_t<Task>;
-    auto call = [](void* context, int64_t i) { (*static_cast<Plain*>(context))(i); };
+    auto call = [](void* context, int64_t i, int slot) { (*static_cast<Plain*>(context))(i, slot); };
     run(count, call, const_cast<void*>(static_cast<const void*>(&task)));
   }
 
@@ -70,10 +79,10 @@ class ThreadPool {
   }
 
  private:
-  using Call = void (*)(void*, int64_t);
+  using Call = void (*)(void*, int64_t, int);
   void run(int64_t count, Call call, void* context);
-  void work_on(uint32_t epoch);  // takes and runs pieces of job `epoch` while there are any
-  void worker_loop();
+  void work_on(uint32_t epoch, int slot);  // takes and runs pieces of job `epoch` while there are any
+  void worker_loop(int slot);
 
   std::vector<std::thread> workers_;
   std::atomic<bool> busy_{false};
@@ -113,6 +122,21 @@ void parallel_for(int64_t count, Task&& task) {
   else
     for (int64_t i = 0; i < count; ++i) task(i);
 }
+
+// The threads a parallel_for_slots here may run on: its slots are 0 … this − 1.
+inline int parallel_slots() {
+  const ThreadPool* pool = current_pool();
+  return pool ? pool->threads() : 1;
+}
+
+// task(i, slot) the same way (ThreadPool::parallel_for_slots; in order here: slot 0).
+template <class Task>
+void parallel_for_slots(int64_t count, Task&& task) {
+  if (ThreadPool* pool = current_pool(); pool && count > 1 && pool->threads() > 1)
+    pool->parallel_for_slots(count, task);
+  else
+    for (int64_t i = 0; i < count; ++i) task(i, 0);
+}
 }  // namespace detail
 
 // While alive, stages called on this thread run their parallel parts on `pool`
@@ -136,7 +160,7 @@ class ParallelScope {
 inline ThreadPool::ThreadPool(int threads) {
   const int total = threads <= 0 ? hardware_threads() : threads;
 #ifndef T2H_NO_THREADS
-  for (int i = 1; i < total; ++i) workers_.emplace_back([this] { worker_loop(); });
+  for (int slot = 1; slot < total; ++slot) workers_.emplace_back([this, slot] { worker_loop(slot); });
 #else
   (void)total;
 #endif
@@ -151,7 +175,7 @@ inline ThreadPool::~ThreadPool() {
   for (std::thread& w : workers_) w.join();
 }
 
-inline void ThreadPool::work_on(uint32_t epoch) {
+inline void ThreadPool::work_on(uint32_t epoch, int slot) {
   const Job& job = jobs_[epoch & 1];
   uint64_t claim = claim_.load(std::memory_order_acquire);
   for (;;) {
@@ -163,13 +187,13 @@ inline void ThreadPool::work_on(uint32_t epoch) {
     void* context = job.context.load(std::memory_order_relaxed);
 #if defined(__cpp_exceptions)
     try {
-      call(context, i);
+      call(context, i, slot);
     } catch (...) {
       std::lock_guard<std::mutex> lock(error_mutex_);
       if (!error_) error_ = std::current_exception();
     }
 #else  // built without exceptions (the WebAssembly module): nothing can throw
-    call(context, i);
+    call(context, i, slot);
 #endif
     done_.fetch_add(1, std::memory_order_acq_rel);
     claim = claim_.load(std::memory_order_acquire);
@@ -179,7 +203,7 @@ inline void ThreadPool::work_on(uint32_t epoch) {
 inline void ThreadPool::run(int64_t count, Call call, void* context) {
   bool idle = false;
   if (workers_.empty() || count >= (int64_t(1) << 32) || !busy_.compare_exchange_strong(idle, true, std::memory_order_acquire)) {
-    for (int64_t i = 0; i < count; ++i) call(context, i);  // busy (another caller, or nested)
+    for (int64_t i = 0; i < count; ++i) call(context, i, 0);  // busy (another caller, or nested)
     return;
   }
   const uint32_t epoch = uint32_t(claim_.load(std::memory_order_relaxed) >> 32) + 1;
@@ -196,7 +220,7 @@ inline void ThreadPool::run(int64_t count, Call call, void* context) {
   wake_.notify_all();
   // The caller works too, and waits only for pieces in progress: a worker the OS has not
   // scheduled yet does not hold the job up (on a busy machine the caller does it all).
-  work_on(epoch);
+  work_on(epoch, 0);
   while (done_.load(std::memory_order_acquire) < count) std::this_thread::yield();
   std::exception_ptr error = error_;
   busy_.store(false, std::memory_order_release);
@@ -205,7 +229,7 @@ inline void ThreadPool::run(int64_t count, Call call, void* context) {
 #endif
 }
 
-inline void ThreadPool::worker_loop() {
+inline void ThreadPool::worker_loop(int slot) {
   uint32_t seen = 0;
   auto epoch = [&] { return uint32_t(claim_.load(std::memory_order_acquire) >> 32); };
   for (;;) {
@@ -218,7 +242,7 @@ inline void ThreadPool::worker_loop() {
       if (stop_) return;
     }
     seen = epoch();
-    work_on(seen);
+    work_on(seen, slot);
   }
 }
 

@@ -90,7 +90,10 @@ int sgemv_(const char* trans, const int* m_, const int* n_, const float* alpha_,
   const float alpha = *alpha_, beta = *beta_;
   const bool t = transposed(trans);
   const int xn = t ? m : n, yn = t ? n : m;
-  std::vector<float> xs(size_t(std::max(xn, 0))), ys(size_t(std::max(yn, 0)));  // contiguous copies
+  // Contiguous copies, reused across calls like sgemm_'s panels: no allocation per call.
+  thread_local std::vector<float> xs, ys;
+  xs.resize(size_t(std::max(xn, 0)));
+  ys.resize(size_t(std::max(yn, 0)));
   for (int i = 0; i < xn; ++i) xs[i] = x[size_t(i) * incx];
   for (int i = 0; i < yn; ++i) ys[i] = beta == 0.f ? 0.f : beta * y[size_t(i) * incy];
   if (alpha != 0.f) {
