@@ -8,6 +8,7 @@
 //   clip_encode           tokenizer + CLIP text tower of PROMPT
 //   denoiser_step_100     one Denoiser::denoise, 100 valid frames, both hands (prepared once)
 //   denoiser_step_150     the same at 150 frames (max_frames when the model has fewer)
+//   denoiser_step_150_bf16  the same in bf16 (Precision::bf16), on CPUs with AVX512-BF16 only
 //   stage_step_150        one step of t2h::sample at 150 frames, both hands, through the
 //                         stage classes alone (WeightFile, Denoiser::load, Schedule::load;
 //                         no Model), timed first in the process (the per-step times of
@@ -270,6 +271,16 @@ int run(const Options& opt) {
     status = time_runs(r, 1, opt.repeats, [&] { return p.denoiser().denoise(x_t.data(), p.schedule().steps() / 2, ws, x0.data()); });
     if (!status) return fail(status);
     r.flops = denoiser_step_flops(sizes, L, 2);
+  }
+  if (t2h::bf16_supported()) {  // the opt-in bf16 path (bf16.hpp), where the CPU has it
+    Row& r = add("denoiser_step_150_bf16", "denoiser step, " + std::to_string(frames) + " frames, bf16");
+    t2h::DenoiserWorkspace ws;
+    t2h::DenoiserCondition c{text.data(), object.data(), frames, true, true};
+    c.precision = t2h::Precision::bf16;
+    if (status = p.denoiser().prepare(c, ws); !status) return fail(status);
+    status = time_runs(r, 1, opt.repeats, [&] { return p.denoiser().denoise(x_t.data(), p.schedule().steps() / 2, ws, x0.data()); });
+    if (!status) return fail(status);
+    r.flops = denoiser_step_flops(sizes, frames, 2);
   }
   rows.push_back(stage_step);
 

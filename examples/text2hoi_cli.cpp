@@ -68,6 +68,9 @@ const char* usage =
     "      --eta X            DDIM's noise, 0 (default, deterministic) … 1\n"
     "      --guidance S       classifier-free guidance scale, 0 … 20 (default 1 = none);\n"
     "                         above 1 follows TEXT more closely, twice the work per step\n"
+    "      --precision P      fp32 (default, the release's numbers) or bf16: the denoiser's\n"
+    "                         transformer products in bfloat16, faster on a CPU with\n"
+    "                         AVX512-BF16 (elsewhere fp32, with a note)\n"
     "      --no-refine        skip the hand refiner (the sampler's hands as they are)\n"
     "      --no-settle        skip holding and settling (the object moved only in a\n"
     "                         gripping hand, the verb's motion, the hands onto it and out\n"
@@ -209,7 +212,7 @@ int generate(int argc, char** argv) {
     if (arg == "--weights" || arg == "--object" || arg == "--seed" || arg == "--frames" || arg == "--hand" || arg == "--out" ||
         arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta" ||
         arg == "--threads" || arg == "--guidance" || arg == "--up" || arg == "--units" || arg == "--fit" ||
-        arg == "--object-max-triangles") {
+        arg == "--object-max-triangles" || arg == "--precision") {
       const char* v = value();
       if (!v) return bad_usage(arg + " needs a value");
       if (arg == "--weights") weights = v;
@@ -234,6 +237,12 @@ int generate(int argc, char** argv) {
         if (m == "ddpm") options.sampler = t2h::SamplerMethod::ddpm;
         else if (m == "ddim") options.sampler = t2h::SamplerMethod::ddim;
         else return bad_usage("--sampler must be ddpm or ddim, got '" + m + "'");
+      }
+      if (arg == "--precision") {
+        const std::string p = v;
+        if (p == "fp32") options.precision = t2h::Precision::fp32;
+        else if (p == "bf16") options.precision = t2h::Precision::bf16;
+        else return bad_usage("--precision must be fp32 or bf16, got '" + p + "'");
       }
       if (arg == "--eta") {
         char* end = nullptr;

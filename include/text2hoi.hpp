@@ -20,6 +20,7 @@
 //     text2hoi/status.hpp       Status and Result<T>: how every fallible call reports failure
 //     text2hoi/tensor.hpp       Shape, TensorView, Tensor (float32, row-major, PyTorch order)
 //     text2hoi/ops.hpp          GEMM, Linear, LayerNorm, BatchNorm, softmax, activations
+//     text2hoi/bf16.hpp         bfloat16 products on AVX512-BF16 (opt-in, detected at run time)
 //     text2hoi/attention.hpp    multi-head self-attention with causal and key-padding masks
 //     text2hoi/rng.hpp          the seeded, counter-based generator behind every random draw
 //     text2hoi/parallel.hpp     the thread pool the stages share (same bits on any count)
@@ -65,6 +66,7 @@
 #include "text2hoi/status.hpp"
 #include "text2hoi/tensor.hpp"
 #include "text2hoi/ops.hpp"
+#include "text2hoi/bf16.hpp"
 #include "text2hoi/attention.hpp"
 #include "text2hoi/rng.hpp"
 #include "text2hoi/parallel.hpp"

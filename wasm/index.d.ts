@@ -69,6 +69,8 @@ export interface GenerateOptions {
   /** Classifier-free guidance scale, 0 … 20: 1 (default) = none (the release); above 1 follows
    *  the text and object more closely, at twice the work per step. */
   guidance?: number;
+  /** 'fp32' (default). 'bf16' is for native CPUs with AVX512-BF16: here it runs fp32 and a notice says so. */
+  precision?: 'fp32' | 'bf16';
   /** Overrides the hand type predicted from the text. */
   hand?: HandType;
   /** 0 (default) = predicted from the text; else 1 … info.maxFrames. */

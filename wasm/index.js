@@ -227,6 +227,9 @@ function nativeRun(o, progress, maxThreads) {
     `options.threads must be 0 (all of the model's ${maxThreads}) or 1 … ${maxThreads} (model.info.threads; loadModel's threads option sets it), got ${String(o.threads)}`);
   const sampler = o.sampler ?? 'ddpm';
   if (!SAMPLERS.includes(sampler)) throw new Text2HOIError('invalid argument', `options.sampler must be 'ddpm' or 'ddim', got '${sampler}'`);
+  const precision = o.precision ?? 'fp32';
+  if (precision !== 'fp32' && precision !== 'bf16')
+    throw new Text2HOIError('invalid argument', `options.precision must be 'fp32' or 'bf16', got ${typeof precision === 'string' ? `'${precision}'` : describe(precision)}`);
   const hand = o.hand ?? '';
   if (hand !== '' && !HANDS.includes(hand)) throw new Text2HOIError('invalid argument', `options.hand must be 'left', 'right' or 'both', got '${hand}'`);
   return {
@@ -237,6 +240,7 @@ function nativeRun(o, progress, maxThreads) {
     sampler,
     ddimEta: o.ddimEta ?? 0,
     guidance: o.guidance ?? 1,
+    precision,
     refine: o.refine ?? true,
     settle: o.settle ?? true,
     handByClip: o.handByClip ?? false,

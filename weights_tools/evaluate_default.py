@@ -78,6 +78,7 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=None, help="pass --steps K to the CLI (respaced sampling)")
     ap.add_argument("--sampler", default=None, help="pass --sampler S to the CLI (ddpm or ddim)")
     ap.add_argument("--guidance", type=float, default=None, help="pass --guidance S to the CLI (classifier-free guidance)")
+    ap.add_argument("--precision", default=None, help="pass --precision P to the CLI (fp32 or bf16)")
     ap.add_argument("--seed", type=int, default=0, help="item i is generated with seed + i (default 0)")
     ap.add_argument("--processes", type=int, default=2, help="CLI runs at once (default 2)")
     ap.add_argument("--mm-prompts", type=int, default=2, help="items generated with several seeds (default 2)")
@@ -133,6 +134,7 @@ def main(argv=None):
         options = ["--steps", str(args.steps)] if args.steps else []
         options += ["--sampler", args.sampler] if args.sampler else []
         options += ["--guidance", str(args.guidance)] if args.guidance is not None else []
+        options += ["--precision", args.precision] if args.precision else []
         options += ["--threads", "1"] if args.processes > 1 else []  # the processes share the CPUs
         seconds = generate.run_all(args.cli, args.weights, list(runs.values()), args.processes, options)
         timing["generation"] = time.time() - t

@@ -287,6 +287,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=None, help="seeds 0 .. N-1 of each prompt (default 2; ci 1)")
     ap.add_argument("--steps", type=int, default=None, help="pass --steps K to the CLI (ci default 20)")
     ap.add_argument("--sampler", default=None, help="pass --sampler S to the CLI (ci default ddim)")
+    ap.add_argument("--precision", default=None, help="pass --precision P to the CLI (fp32 or bf16)")
     ap.add_argument("--subset", choices=("all", "ci", "foreign"), default="all")
     ap.add_argument("--gt-per-verb", type=int, default=None,
                     help="ground-truth sequences a verb, the first of the split (default all; ci, foreign 3)")
@@ -327,6 +328,7 @@ def main(argv=None):
                 runs["raw", j, s] = (generate.Run(f.text, raw, s, path % "raw", meshes[f.mesh].stated if twin_options else ()), raw)
                 runs["twin", j, s] = (generate.Run(f.text, twin, s, path % "twin", twin_options), twin)
         options = (["--steps", str(steps)] if steps else []) + (["--sampler", sampler] if sampler else [])
+        options += ["--precision", args.precision] if args.precision else []
         options += ["--threads", "1"] if args.processes > 1 else []
         t = time.time()
         seconds = generate.run_all(args.cli, args.weights, [r for r, _ in runs.values()], args.processes, options)

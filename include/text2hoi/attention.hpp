@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "bf16.hpp"
 #include "ops.hpp"
 #include "parallel.hpp"
 
@@ -29,6 +30,9 @@ struct AttentionWeights {
   TensorView out_proj_weight;  // [D, D]
   TensorView out_proj_bias;    // [D]
   int heads = 1;
+  // bf16 copies of the two projections (bf16.hpp), used instead of them when set.
+  const PackedBf16* in_proj_bf16 = nullptr;
+  const PackedBf16* out_proj_bf16 = nullptr;
 
   int64_t width() const { return out_proj_weight.shape[0]; }
 };
@@ -65,7 +69,7 @@ inline void self_attention(const AttentionWeights& w, const float* x, int64_t n,
   const int64_t hd = d / w.heads;
   T2H_ASSERT(hd * w.heads == d && w.in_proj_weight.shape[0] == 3 * d && sequences >= 1);
   scratch.reserve(n, d, w.heads, sequences);
-  linear(x, sequences * n, w.in_proj_weight, w.in_proj_bias.data, scratch.qkv.data());
+  linear(x, sequences * n, w.in_proj_weight, w.in_proj_bias.data, w.in_proj_bf16, scratch.qkv.data());
 
   // The keys and values: columns [D, 3D) of the projection, or with a padding mask
   // the valid rows of them gathered into `keys` (m per sequence).
@@ -86,7 +90,7 @@ inline void self_attention(const AttentionWeights& w, const float* x, int64_t n,
   }
   if (m == 0) {  // no key at all: every output row is the out_proj bias
     std::fill(scratch.context.begin(), scratch.context.begin() + sequences * n * d, 0.f);
-    linear(scratch.context.data(), sequences * n, w.out_proj_weight, w.out_proj_bias.data, out);
+    linear(scratch.context.data(), sequences * n, w.out_proj_weight, w.out_proj_bias.data, w.out_proj_bf16, out);
     return;
   }
 
@@ -119,7 +123,7 @@ inline void self_attention(const AttentionWeights& w, const float* x, int64_t n,
     detail::product_nn(detail::StridedOut(scratch.context.data() + b * n * d + h * hd, n, hd, Eigen::OuterStride<>(d)),
                        Block(head_scores, n, m, Eigen::OuterStride<>(m)), V, false, gemm.slot(slot));
   });
-  linear(scratch.context.data(), sequences * n, w.out_proj_weight, w.out_proj_bias.data, out);
+  linear(scratch.context.data(), sequences * n, w.out_proj_weight, w.out_proj_bias.data, w.out_proj_bf16, out);
 }
 
 // The same with buffers of its own, for one-off calls.

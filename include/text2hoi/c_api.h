@@ -98,6 +98,12 @@ typedef enum t2h_sampler {
   T2H_SAMPLER_DDIM = 1   // for few steps
 } t2h_sampler;
 
+typedef enum t2h_precision {  // the denoiser's arithmetic (include/text2hoi/bf16.hpp)
+  T2H_PRECISION_FP32 = 0,     // the release's numbers
+  T2H_PRECISION_BF16 = 1      // its transformer products in bfloat16: faster where the CPU has
+                              //   AVX512-BF16 (elsewhere fp32, with a notice)
+} t2h_precision;
+
 typedef struct t2h_model t2h_model;
 typedef struct t2h_generation t2h_generation;
 
@@ -164,6 +170,7 @@ typedef struct t2h_generate_options {
   int keep_placement;                // nonzero: its numbers exactly as given
   int hand_by_clip;                  // nonzero: the hand type by CLIP similarity alone (the
                                      //   release's), not the hands the text names first
+  t2h_precision precision;           // T2H_PRECISION_FP32 (0) or T2H_PRECISION_BF16
 } t2h_generate_options;
 
 // Runs the whole generation. The caller's arrays are copied: they may go once it returns.
@@ -393,6 +400,11 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
     return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->sampler must be T2H_SAMPLER_DDPM or _DDIM, got " +
                                              std::to_string(sampler));
   o.sampler = sampler == T2H_SAMPLER_DDIM ? SamplerMethod::ddim : SamplerMethod::ddpm;
+  const long long precision = c_enum_value(c.precision);
+  if (precision != T2H_PRECISION_FP32 && precision != T2H_PRECISION_BF16)
+    return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->precision must be T2H_PRECISION_FP32 or _BF16, got " +
+                                             std::to_string(precision));
+  o.precision = precision == T2H_PRECISION_BF16 ? Precision::bf16 : Precision::fp32;
   o.steps = c.steps;
   o.ddim_eta = c.ddim_eta;
   o.guidance = c.guidance == 0.f ? 1.f : c.guidance;

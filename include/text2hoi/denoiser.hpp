@@ -43,11 +43,20 @@
 // The release's third copy of the table, embed_timestep.sequence_pos_encoder.pe, is the
 // same buffer as sequence_pos_encoder.pe; it is not read (the exporter leaves it out).
 //
-// Thread safety: a Denoiser is immutable after load; each thread uses its own workspace.
+// Precision::bf16 (DenoiserCondition::precision, bf16.hpp; CPUs with AVX512-BF16): the
+// encoder layers' four products (QKV, output projection, both FFN layers) in bfloat16 on
+// weights converted once, at the first such prepare(); the attention scores, the input
+// projections and heads, LayerNorm, softmax and the sampler stay float32. Not the
+// release's numbers: x̂0 moves about 0.8 % (relative RMS) from float32's.
+//
+// Thread safety: a Denoiser is immutable after load (the bf16 weights are made once under
+// a std::once_flag); each thread uses its own workspace.
 #pragma once
 
 #include <algorithm>
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -85,6 +94,9 @@ struct DenoiserCondition {
   // training with condition dropout). 1 = the conditional pass alone (the release); any
   // other value runs both passes as one batch of two sequences.
   float guidance = 1.f;
+  // bf16: the encoder layers' products in bfloat16 (bf16.hpp; needs bf16_supported()).
+  // The layers' weights are converted once, at the first such prepare().
+  Precision precision = Precision::fp32;
 };
 
 // Per-generation state and buffers of one denoise() caller; reused across steps so that
@@ -107,6 +119,7 @@ class DenoiserWorkspace {
   int64_t sequences_ = 1;
   Tensor unconditional_row_;  // [1, D]: its condition token without the time term
   Tensor unconditional_x0_;   // [motion_size]
+  const EncoderBf16* bf16_ = nullptr;  // the encoder's bf16 weights, or null: float32
 };
 
 class Denoiser {
@@ -131,6 +144,12 @@ class Denoiser {
   Linear in_left_, in_right_, in_object_;
   TensorView frame_table_, agent_table_;  // [pe_rows, 1, D]
   TransformerEncoder encoder_;
+  // The encoder's bf16 weights, made at the first bf16 prepare() (shared by copies).
+  struct LazyBf16 {
+    std::once_flag once;
+    EncoderBf16 weights;
+  };
+  std::shared_ptr<LazyBf16> bf16_ = std::make_shared<LazyBf16>();
   Linear time_first_, time_second_, embed_text_, embed_object_;
   Linear out_left_, out_right_, out_object_;
 };
@@ -185,6 +204,13 @@ inline Status Denoiser::prepare(const DenoiserCondition& c, DenoiserWorkspace& w
   if (!(c.guidance >= 0.f && c.guidance <= max_guidance))
     return Status(StatusCode::invalid_argument, "denoiser: guidance scale " + std::to_string(c.guidance) + " is outside [0, " +
                                                     std::to_string(max_guidance) + "]");
+  if (c.precision == Precision::bf16 && !bf16_supported())
+    return Status(StatusCode::invalid_argument, std::string("denoiser: bf16 was asked for, but ") + bf16_missing());
+  ws.bf16_ = nullptr;
+  if (c.precision == Precision::bf16) {
+    std::call_once(bf16_->once, [this] { bf16_->weights = encoder_.pack_bf16(); });
+    ws.bf16_ = &bf16_->weights;
+  }
   const int64_t d = s.d_model, frames = c.frames;
   ws.width_ = d;
   ws.guidance_ = c.guidance;
@@ -264,7 +290,7 @@ inline Status Denoiser::denoise(const float* x_t, int64_t t, DenoiserWorkspace& 
     for (int64_t j = 0; j < d; ++j) second[j] = ws.unconditional_row_.data()[j] + ws.time_out_.data()[j];
   }
 
-  encoder_.forward(seq, ws.tokens_, {}, ws.encoder_, ws.sequences_);
+  encoder_.forward(seq, ws.tokens_, {}, ws.encoder_, ws.sequences_, ws.bf16_);
 
   // The heads of sequence b write the motion layout at `out`.
   auto heads = [&](int64_t b, float* out) {

@@ -11,7 +11,7 @@
 // red = contact). Positions are metres in the model's frame; when the model's frame is
 // z-up (metadata text2hoi.dataset.up_axis = "z") they are turned to glTF's +Y up.
 // JSON: {"prompt", "seed", "model", "hand_type", "object_name", "frames", "fps", "timings_ms",
-// "verb", "object": {"params": [frames][9|10] (final: held), "coarse" (the sampler's), "placement": {"scale", "rotation" [9, row-major],
+// "precision" ("fp32" | "bf16", as the denoiser ran), "verb", "object": {"params": [frames][9|10] (final: held), "coarse" (the sampler's), "placement": {"scale", "rotation" [9, row-major],
 // "translation" [3], "notice"}: the caller's mesh as placed = scale · R · v + t (identity
 // for a catalogue object)}, "notices": [sentences], "left"/"right": {"params" (final: settled),
 // "refined" (the refiner's), "coarse" (the sampler's), "holds" [frames] (1 where it grips the
@@ -180,6 +180,7 @@ inline std::string generation_json(const Pipeline& pipeline, const Generation& g
   j.key("timings_ms").begin_object().key("text").value(g.timings.text).key("object").value(g.timings.object);
   j.key("diffusion").value(g.timings.diffusion).key("refiner").value(g.timings.refiner).key("settle").value(g.timings.settle).key("hands").value(g.timings.hands);
   j.key("total").value(g.timings.total).end_object();
+  j.key("precision").value(g.precision == Precision::bf16 ? "bf16" : "fp32");
   j.key("verb").value(verb_name(g.verb));
   j.key("object").begin_object().key("params");
   rows(g.object_params, g.object_params.cols());

@@ -114,6 +114,10 @@ struct GenerateOptions {
   // Classifier-free guidance scale (denoiser.hpp): 1 = none, the release; above 1 follows
   // the text and object more closely, at twice the work per step.
   float guidance = 1.f;
+  // The denoiser's arithmetic (bf16.hpp): fp32, or bf16 for its transformer layers' products
+  // (about 1.6× faster per step where the CPU has AVX512-BF16; elsewhere it runs fp32 and
+  // a notice says so). Not the release's numbers: its output is exact in fp32 only.
+  Precision precision = Precision::fp32;
   // Called after every diffusion step with (steps done, total); returning false cancels
   // the generation (StatusCode::cancelled).
   std::function<bool(int64_t done, int64_t total)> progress;
@@ -150,6 +154,7 @@ struct Generation {
   Tensor text_feature;            // [embed_dim] c_text
   Placement placement;            // what was applied to ObjectInput::mesh (identity for the catalogue's)
   std::vector<std::string> notices;  // what the generation did that the caller did not ask for, one sentence each
+  Precision precision = Precision::fp32;  // the denoiser's arithmetic as it ran
   struct Timings {                // milliseconds
     double text = 0, object = 0, diffusion = 0, hands = 0, refiner = 0, settle = 0, total = 0;
   } timings;
@@ -468,7 +473,12 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   // Diffusion.
   t0 = clock::now();
   const bool left = has_left_hand(g.hand_type), right = has_right_hand(g.hand_type);
-  const DenoiserCondition cond{c_text, condition.data(), g.frames, left, right, options.guidance};
+  g.precision = options.precision;
+  if (g.precision == Precision::bf16 && !bf16_supported()) {
+    g.precision = Precision::fp32;
+    g.notices.push_back(std::string("bf16 was asked for, but ") + bf16_missing() + ": computed in fp32");
+  }
+  const DenoiserCondition cond{c_text, condition.data(), g.frames, left, right, options.guidance, g.precision};
   SamplerOptions sampler;
   sampler.seed = options.seed;
   sampler.steps = options.steps;

@@ -46,6 +46,14 @@ struct EncoderLayer {
   Linear ffn_in, ffn_out;              // linear1/c_fc, linear2/c_proj
 };
 
+// bf16 copies of every layer's four products (bf16.hpp), for forward(…, bf16).
+struct EncoderBf16 {
+  struct Layer {
+    PackedBf16 in_proj, out_proj, ffn_in, ffn_out;
+  };
+  std::vector<Layer> layers;
+};
+
 class TransformerEncoder {
  public:
   static TransformerEncoder load(StageLoader& in, EncoderStyle style, const std::string& prefix, int64_t layers,
@@ -75,6 +83,14 @@ class TransformerEncoder {
   int64_t width() const { return width_; }
   size_t layers() const { return layers_.size(); }
 
+  EncoderBf16 pack_bf16() const {
+    EncoderBf16 packed;
+    for (const EncoderLayer& l : layers_)
+      packed.layers.push_back({t2h::pack_bf16(l.attention.in_proj_weight), t2h::pack_bf16(l.attention.out_proj_weight),
+                               t2h::pack_bf16(l.ffn_in.weight), t2h::pack_bf16(l.ffn_out.weight)});
+    return packed;
+  }
+
   // Sizes `scratch` for `sequences` sequences of n tokens (forward does it too; doing it
   // first keeps allocation out of a loop of forward calls).
   void reserve(EncoderScratch& scratch, int64_t n, int64_t sequences = 1) const {
@@ -92,34 +108,46 @@ class TransformerEncoder {
     forward(x, n, mask, scratch);
   }
   // The same over a batch: `sequences` sequences of n tokens one after the other in
-  // x[sequences · n, width], each attending within itself only.
-  void forward(float* x, int64_t n, const AttentionMask& mask, EncoderScratch& scratch, int64_t sequences = 1) const {
+  // x[sequences · n, width], each attending within itself only; with `bf16` (this
+  // encoder's pack_bf16()), the layers' four products in bf16.
+  void forward(float* x, int64_t n, const AttentionMask& mask, EncoderScratch& scratch, int64_t sequences = 1,
+               const EncoderBf16* bf16 = nullptr) const {
     const int64_t d = width_, rows = sequences * n;
     const int64_t ffn = layers_.empty() ? 0 : layers_[0].ffn_in.out_features();
     reserve(scratch, n, sequences);
     FloatBuffer& a = scratch.a;
     FloatBuffer& h = scratch.h;
     FloatBuffer& b = scratch.b;
-    for (const EncoderLayer& l : layers_) {
+    for (size_t i = 0; i < layers_.size(); ++i) {
+      const EncoderLayer& l = layers_[i];
+      AttentionWeights attention = l.attention;
+      const PackedBf16 *ffn_in = nullptr, *ffn_out = nullptr;
+      if (bf16) {
+        const EncoderBf16::Layer& p = bf16->layers[i];
+        attention.in_proj_bf16 = &p.in_proj;
+        attention.out_proj_bf16 = &p.out_proj;
+        ffn_in = &p.ffn_in;
+        ffn_out = &p.ffn_out;
+      }
       if (style_ == EncoderStyle::torch_post_norm) {
-        self_attention(l.attention, x, n, a.data(), mask, scratch.attention, sequences);
+        self_attention(attention, x, n, a.data(), mask, scratch.attention, sequences);
         add(x, a.data(), rows * d);
         l.norm_attention(x, rows);
-        l.ffn_in(x, rows, h.data());
+        linear(x, rows, l.ffn_in.weight, l.ffn_in.bias.data, ffn_in, h.data());
         gelu(h.data(), rows * ffn);
-        l.ffn_out(h.data(), rows, a.data());
+        linear(h.data(), rows, l.ffn_out.weight, l.ffn_out.bias.data, ffn_out, a.data());
         add(x, a.data(), rows * d);
         l.norm_ffn(x, rows);
       } else {
         std::copy(x, x + rows * d, b.begin());
         l.norm_attention(b.data(), rows);
-        self_attention(l.attention, b.data(), n, a.data(), mask, scratch.attention, sequences);
+        self_attention(attention, b.data(), n, a.data(), mask, scratch.attention, sequences);
         add(x, a.data(), rows * d);
         std::copy(x, x + rows * d, b.begin());
         l.norm_ffn(b.data(), rows);
-        l.ffn_in(b.data(), rows, h.data());
+        linear(b.data(), rows, l.ffn_in.weight, l.ffn_in.bias.data, ffn_in, h.data());
         quick_gelu(h.data(), rows * ffn);
-        l.ffn_out(h.data(), rows, a.data());
+        linear(h.data(), rows, l.ffn_out.weight, l.ffn_out.bias.data, ffn_out, a.data());
         add(x, a.data(), rows * d);
       }
     }

@@ -316,6 +316,9 @@ TEST_CASE("bad options, unknown objects and absent hands") {
   o = short_run("Pick up the mug.");
   o.frames = 151;
   fails(o, T2H_INVALID_ARGUMENT, "frames must be 0 (automatic) or 1 … 150, got 151");
+  o = short_run("Pick up the mug.");
+  o.precision = static_cast<t2h_precision>(7);
+  fails(o, T2H_INVALID_ARGUMENT, "t2h_generate: options->precision must be T2H_PRECISION_FP32 or _BF16, got 7");
   o = short_run("Pick up the box.");
   o.object_vertices = f.box.vertices.data();
   o.object_vertex_count = f.box.vertex_count();

@@ -1,6 +1,7 @@
 // No heap allocation inside the diffusion step loop, whichever documented entry point
-// runs it (issue #35): the stage classes on a WeightFile (Denoiser + sample), Pipeline,
-// Model and the C API, on one thread and on a pool of three. The first step may make its
+// runs it (issue #35): the stage classes on a WeightFile (Denoiser + sample; fp32, and
+// bf16 where the CPU has it), Pipeline, Model and the C API, on one thread and on a pool
+// of three. The first step may make its
 // buffers; every later one must allocate nothing (an allocation there was an mmap and its
 // page faults on every GEMM: the per-stage path ran at half the speed of the CLI).
 //
@@ -103,11 +104,13 @@ TEST_CASE("the per-stage path: Denoiser and sample on a WeightFile") {
   REQUIRE_MESSAGE(schedule, schedule.status().message());
   const t2h::DenoiserSizes& s = denoiser->sizes();
   std::vector<float> text(size_t(s.text_features), 0.1f), object(size_t(s.object_condition), 0.2f), motion(size_t(s.motion_size()));
+  std::vector<t2h::Precision> precisions{t2h::Precision::fp32};
+  if (t2h::bf16_supported()) precisions.push_back(t2h::Precision::bf16);
   for (int threads : {1, 3}) {
-    for (float guidance : {1.f, 2.f}) {
+    for (float guidance : {1.f, 2.f}) for (t2h::Precision precision : precisions) {
       t2h::ThreadPool pool(threads);
       t2h::ParallelScope use(pool);
-      t2h::DenoiserCondition condition{text.data(), object.data(), s.max_frames, true, true, guidance};
+      t2h::DenoiserCondition condition{text.data(), object.data(), s.max_frames, true, true, guidance, precision};
       StepCounter counter;
       t2h::SamplerOptions options;
       options.steps = steps;

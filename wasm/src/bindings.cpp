@@ -266,7 +266,7 @@ class WasmModel {
   // arrays or null), format ("obj", "ply", "glb" or "" for a mesh built in memory), up
   // ("" = by format), units ("" = automatic), fit (0 = none), keepPlacement (placement.hpp),
   // seed (decimal string), frames, hand ("" = from the text), steps,
-  // sampler, ddimEta, guidance, refine, settle, handByClip, threads (1 … the module's workers + 1; index.js
+  // sampler, ddimEta, guidance, precision ("fp32" | "bf16"), refine, settle, handByClip, threads (1 … the module's workers + 1; index.js
   // caps it), progress (a function returning true to go on).
   val generate(const val& o, WasmGeneration& out) const {
     out = WasmGeneration();
@@ -295,6 +295,7 @@ class WasmModel {
     options.sampler = o["sampler"].as<std::string>() == "ddim" ? t2h::SamplerMethod::ddim : t2h::SamplerMethod::ddpm;
     options.ddim_eta = o["ddimEta"].as<float>();
     options.guidance = o["guidance"].as<float>();
+    options.precision = o["precision"].as<std::string>() == "bf16" ? t2h::Precision::bf16 : t2h::Precision::fp32;
     options.refine = o["refine"].as<bool>();
     options.settle = o["settle"].as<bool>();
     options.hand_from_words = !o["handByClip"].as<bool>();

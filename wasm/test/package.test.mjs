@@ -176,6 +176,13 @@ test('the words past the model\'s context are named, an empty prompt refused', (
     assert.throws(() => model.generate({ ...request, text }), (e) => e instanceof t2h.Text2HOIError && /the prompt is empty/.test(e.message));
 });
 
+test('bf16 runs fp32 in WebAssembly and says so', () => {
+  const g = model.generate({ ...request, steps: 2, frames: 4, precision: 'bf16' });
+  assert.ok(g.notices.some((n) => /bf16 was asked for, but WebAssembly has no bf16 products: computed in fp32/.test(n)), `the notices: ${g.notices}`);
+  g.dispose();
+  assert.throws(() => model.generate({ ...request, precision: 'fp16' }), /options.precision must be 'fp32' or 'bf16', got 'fp16'/);
+});
+
 test('bad input throws with the library\'s message', async () => {
   const { Text2HOIError, loadModel, parseMesh } = t2h;
   const fails = (code, pattern) => (e) => e instanceof Text2HOIError && e.code === code && pattern.test(e.message);
