@@ -135,6 +135,21 @@ std::string cpu_model() {
     if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
   return "unknown";
 }
+// The instruction sets of /proc/cpuinfo's flags that the kernels use, and whether the
+// bf16 kernels run here (bf16.hpp asks CPUID itself).
+std::string cpu_features() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string flags;
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("flags", 0) == 0) {
+      flags = " " + line.substr(line.find(':') + 1) + " ";
+      break;
+    }
+  std::string out;
+  for (const char* f : {"avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16"})
+    if (flags.find(std::string(" ") + f + " ") != std::string::npos) out += (out.empty() ? "" : " ") + std::string(f);
+  return (out.empty() ? "none of avx2 fma avx512f avx512_bf16 amx_bf16" : out) + (t2h::bf16_supported() ? "; bf16 kernels on" : "; bf16 kernels off");
+}
 int logical_cpus() {
   std::ifstream in("/proc/cpuinfo");
   int n = 0;
@@ -346,7 +361,8 @@ int run(const Options& opt) {
   std::printf("  denoiser D=%lld, %lld layers, %lld heads, FFN %lld; CLIP width %lld, %lld layers; refiner D=%lld, %lld layers\n",
               (long long)sizes.d_model, (long long)sizes.layers, (long long)sizes.heads, (long long)sizes.ffn,
               (long long)p.text_encoder().width(), (long long)p.text_encoder().layers(), (long long)rc.d_model, (long long)rc.layers);
-  std::printf("  %s, %d logical CPUs; threads: %d requested, %d used\n", cpu_model().c_str(), logical_cpus(), requested, pool.threads());
+  std::printf("  %s, %d logical CPUs (%s); threads: %d requested, %d used\n", cpu_model().c_str(), logical_cpus(),
+              cpu_features().c_str(), requested, pool.threads());
   std::printf("\n  %-44s %12s %12s %5s %9s %8s\n", "stage", "median ms", "min ms", "runs", "GFLOP/s", "of peak");
   for (const Row& r : rows) {
     std::printf("  %-44s %12.3f %12.3f %5zu", r.label.c_str(), r.median(), r.min(), r.ms.size());
@@ -378,7 +394,7 @@ int run(const Options& opt) {
     }
     j.end_array();
     j.key("gemm_peak_gflops").value(gemm_peak).key("peak_rss_mib").value(rss);
-    j.key("cpu").value(cpu_model()).key("logical_cpus").value(logical_cpus());
+    j.key("cpu").value(cpu_model()).key("cpu_features").value(cpu_features()).key("logical_cpus").value(logical_cpus());
     j.end_object();
     const std::string text = j.str() + "\n";
     if (t2h::Status s = t2h::detail::write_file_atomically(opt.json, text.data(), text.size(), true); !s) return fail(s);

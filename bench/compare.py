@@ -118,7 +118,8 @@ def main(argv=None):
     first = results[0][1]
     threads = ", ".join(f"{n} {first[k]['threads_used']}" for k, n in (("pytorch", "PyTorch"), ("cpp", "C++"), ("wasm", "WASM"))
                         if k in first)
-    print(f"machine: {first['cpp']['cpu']}, {first['cpp']['logical_cpus']} logical CPUs; threads requested "
+    print(f"machine: {first['cpp']['cpu']} ({first['cpp'].get('cpu_features', 'features not recorded')}), "
+          f"{first['cpp']['logical_cpus']} logical CPUs; threads requested "
           f"{first['cpp']['threads_requested']}, used: {threads}; generation: {first['cpp']['steps']} steps, "
           f"{first['cpp']['frames']} frames, both hands; medians of {first['cpp']['repeats']} runs (generation: "
           f"{next(r['runs'] for r in first['cpp']['rows'] if r['key'] == 'generation')})")

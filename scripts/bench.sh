@@ -3,7 +3,8 @@
 # paper-size random model, times the PyTorch reference (weights_tools/bench_reference.py),
 # the C++ library (t2h_bench) and t2h_bench compiled with the WebAssembly build's flags
 # (wasm/flags.sh) under node, on (a) that model and (b) the default model when it exists,
-# all at the same thread count; then prints one table (bench/compare.py).
+# and (c) PyTorch and C++ on (a) again with one core taken by a spinning shell loop, all at
+# the same thread count; then prints one table (bench/compare.py), the CPU's features named.
 #
 #   bash scripts/bench.sh [--threads N] [--steps K] [--wasm-steps K] [--quick]
 #                         [--default-model FILE] [--out DIR]
@@ -93,6 +94,24 @@ for entry in "${models[@]}"; do
   fi
   folders+=("$dir")
 done
+
+# The same on the paper model with one core taken by another job (a shell loop spinning for
+# the whole run): PyTorch and C++ only, the generation at a few steps (the reference's step
+# is an order of magnitude slower so).
+busy_steps=$(( steps < 20 ? steps : 20 ))
+dir=$out/paper-one-core-busy
+mkdir -p "$dir"
+rm -f "$dir"/*.json
+(while :; do :; done) &
+spinner=$!
+trap 'kill "$spinner" 2>/dev/null' EXIT
+echo "== paper, one core busy: PyTorch reference"
+/usr/bin/python3 weights_tools/bench_reference.py "$paper" --repeats "$repeats" --threads "$threads" --steps "$busy_steps" --json "$dir/pytorch.json"
+echo "== paper, one core busy: C++"
+"$build/bench/t2h_bench" "$paper" --repeats "$repeats" --threads "$threads" --steps "$busy_steps" --json "$dir/cpp.json"
+kill "$spinner"
+trap - EXIT
+folders+=("$dir")
 
 echo
 note_args=()
