@@ -278,25 +278,25 @@ int run(const Options& opt) {
   const std::vector<float> object = normal_values(2, size_t(sizes.object_condition), 0.1f);
   const std::vector<float> x_t = normal_values(3, size_t(sizes.motion_size()), 1.f);
   std::vector<float> x0(size_t(sizes.motion_size()));
-  for (int64_t L : {L100, frames}) {
-    const std::string key = "denoiser_step_" + std::to_string(L == L100 ? 100 : 150);
-    Row& r = add(key.c_str(), "denoiser step, " + std::to_string(L) + " frames, both hands");
+  // One denoiser call at L frames, both hands, prepared once.
+  auto time_step = [&](const std::string& key, const std::string& label, int64_t L, t2h::Precision precision) {
+    Row& r = add(key.c_str(), label);
     t2h::DenoiserWorkspace ws;
-    if (status = p.denoiser().prepare({text.data(), object.data(), L, true, true}, ws); !status) return fail(status);
-    status = time_runs(r, 1, opt.repeats, [&] { return p.denoiser().denoise(x_t.data(), p.schedule().steps() / 2, ws, x0.data()); });
-    if (!status) return fail(status);
+    t2h::DenoiserCondition c{text.data(), object.data(), L, true, true};
+    c.precision = precision;
+    if (t2h::Status s = p.denoiser().prepare(c, ws); !s) return s;
     r.flops = denoiser_step_flops(sizes, L, 2);
-  }
-  if (t2h::bf16_supported()) {  // the opt-in bf16 path (bf16.hpp), where the CPU has it
-    Row& r = add("denoiser_step_150_bf16", "denoiser step, " + std::to_string(frames) + " frames, bf16");
-    t2h::DenoiserWorkspace ws;
-    t2h::DenoiserCondition c{text.data(), object.data(), frames, true, true};
-    c.precision = t2h::Precision::bf16;
-    if (status = p.denoiser().prepare(c, ws); !status) return fail(status);
-    status = time_runs(r, 1, opt.repeats, [&] { return p.denoiser().denoise(x_t.data(), p.schedule().steps() / 2, ws, x0.data()); });
-    if (!status) return fail(status);
-    r.flops = denoiser_step_flops(sizes, frames, 2);
-  }
+    return time_runs(r, 1, opt.repeats, [&] { return p.denoiser().denoise(x_t.data(), p.schedule().steps() / 2, ws, x0.data()); });
+  };
+  for (int64_t L : {L100, frames})
+    if (status = time_step("denoiser_step_" + std::to_string(L == L100 ? 100 : 150), "denoiser step, " + std::to_string(L) + " frames, both hands",
+                           L, t2h::Precision::fp32);
+        !status)
+      return fail(status);
+  if (t2h::bf16_supported())  // the opt-in bf16 path (bf16.hpp), where the CPU has it
+    if (status = time_step("denoiser_step_150_bf16", "denoiser step, " + std::to_string(frames) + " frames, bf16", frames, t2h::Precision::bf16);
+        !status)
+      return fail(status);
   rows.push_back(stage_step);
 
   // The whole generation.

@@ -18,6 +18,9 @@ import os
 import subprocess
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # also inside Blender, which runs this file too
+from checks import Checks  # noqa: E402
+
 
 def inside_blender(glb, facts_path, probe, fps):
     """Imports the GLB and writes what Blender sees; `probe`: generation frames to pose."""
@@ -69,18 +72,6 @@ def pose_facts(frames_wanted):
             out.setdefault(str(frame), {})[o.name] = {"translation": list(world.translation), "centre": list(centre)}
             evaluated.to_mesh_clear()
     return out
-
-
-class Checks:
-    def __init__(self):
-        self.passed, self.failed = 0, 0
-
-    def __call__(self, ok, what):
-        print(("ok    " if ok else "FAIL  ") + what, flush=True)
-        if ok:
-            self.passed += 1
-        else:
-            self.failed += 1
 
 
 def distance(a, b):

@@ -31,21 +31,10 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import make_big_mesh  # noqa: E402
+from checks import Checks  # noqa: E402
 
 PROMPT = "Pick up the mug."
 SHORT = ["--steps", "2", "--frames", "8", "--quiet"]
-
-
-class Checks:
-    def __init__(self):
-        self.passed, self.failed = 0, 0
-
-    def __call__(self, ok, what):
-        print(("ok    " if ok else "FAIL  ") + what, flush=True)
-        if ok:
-            self.passed += 1
-        else:
-            self.failed += 1
 
 
 def run(cli, *args, timeout=60):
