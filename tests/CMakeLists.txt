@@ -45,6 +45,9 @@ add_test(NAME placement COMMAND test_placement)
 t2h_unit_test(test_hold unit/test_hold.cpp)
 add_test(NAME hold COMMAND test_hold)
 
+t2h_unit_test(test_touch unit/test_touch.cpp)
+add_test(NAME touch COMMAND test_touch)
+
 t2h_unit_test(test_gltf unit/test_gltf.cpp)
 add_test(NAME gltf COMMAND test_gltf)
 set_tests_properties(gltf PROPERTIES FIXTURES_SETUP gltf_files)
@@ -358,6 +361,11 @@ print('settled: hand vectors moved up to %.4f' % moved)" ${T2H_DEFAULT_OUT}/pass
   add_test(NAME cli_placement COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/cli_placement.py $<TARGET_FILE:text2hoi_cli>
     ${T2H_FIXTURES}/cli_placement)
   set_tests_properties(cli_placement PROPERTIES PASS_REGULAR_EXPRESSION " passed, 0 failed")
+  # The GLB's contact colours: where its own hands touch its object (brute force over its
+  # frames), the JSON's contact.touch at the same points, a low-poly mesh drawn finely enough.
+  add_test(NAME glb_contact_colours COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/contact_colours.py $<TARGET_FILE:text2hoi_cli>
+    ${T2H_FIXTURES}/contact_colours)
+  set_tests_properties(glb_contact_colours PROPERTIES PASS_REGULAR_EXPRESSION " passed, 0 failed" TIMEOUT 600)
   add_test(NAME default_model_inspect COMMAND text2hoi_cli inspect ${PROJECT_SOURCE_DIR}/models/text2hoi-default.t2h.gguf)
   set_tests_properties(default_model_inspect PROPERTIES PASS_REGULAR_EXPRESSION "text2hoi\\.training\\.manifest")
 endif()

@@ -7,8 +7,10 @@ class Checks:
         self.passed, self.failed = 0, 0
 
     def __call__(self, ok, what):
+        """Records and prints one check; returns whether it passed."""
         print(("ok    " if ok else "FAIL  ") + what, flush=True)
         if ok:
             self.passed += 1
         else:
             self.failed += 1
+        return ok

@@ -202,7 +202,10 @@ def large_mesh_memory(cli, work, check):
     for kind, by_size in peaks.items():
         (n0, p0), (n1, p1) = sorted(by_size.items())
         per_triangle = (p1 - p0) / (n1 - n0)
-        check(per_triangle <= 120, f"{kind}: peak memory grows by {per_triangle:.0f} bytes a triangle (at most 120)")
+        # 119-120 bytes measured (the mesh, its distance tree, the hands' queries); the
+        # margin covers allocator and page rounding (1 MiB of peak moves this by 1.4 bytes)
+        # and still fails on a return of the old 300-byte tree.
+        check(per_triangle <= 140, f"{kind}: peak memory grows by {per_triangle:.0f} bytes a triangle (at most 140)")
 
 
 CASES = {f.__name__: f for f in (special_files, force_json_folder, outputs_first, signal_diffusion, signal_write, large_mesh_memory)}

@@ -126,8 +126,9 @@ export class Generation {
   readonly verb: string;
   /** What the generation did that was not asked for (e.g. the mesh's placement), one sentence each. */
   readonly notices: string[];
-  /** Per object point: probability [N] and contact [N] (1 or 0). */
-  readonly contact: { probability: Float32Array; contact: Float32Array };
+  /** Per object point: the contact CVAE's probability [N] and contact [N] (1 or 0), and touch [N]:
+   * where the final hands touch it, 1 (a hand vertex within 4 mm) … 0 (none within 2 cm), the GLB's colours. */
+  readonly contact: { probability: Float32Array; contact: Float32Array; touch: Float32Array };
   /** CLIP's text feature. */
   readonly textFeature: Float32Array;
   /** Milliseconds per stage. */

@@ -11,7 +11,7 @@ const $ = (id) => document.getElementById(id);
 const ui = {
   prompt: $('prompt'), examples: $('examples'), object: $('object'), meshFile: $('mesh-file'), meshInfo: $('mesh-info'),
   meshUp: $('mesh-up'), meshUnits: $('mesh-units'), seed: $('seed'), steps: $('steps'), hand: $('hand'), sampler: $('sampler'), generate: $('generate'),
-  cancel: $('cancel'), progress: $('progress'), status: $('status'), downloadGlb: $('download-glb'), downloadJson: $('download-json'),
+  cancel: $('cancel'), nextSeed: $('next-seed'), progress: $('progress'), status: $('status'), downloadGlb: $('download-glb'), downloadJson: $('download-json'),
   summary: $('summary'), notices: $('notices'), threads: $('threads'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
 };
 
@@ -40,7 +40,7 @@ try {
 }
 renderer.setPixelRatio(window.devicePixelRatio);
 renderer.shadowMap.enabled = true;
-renderer.shadowMap.type = THREE.PCFSoftShadowMap;
+renderer.shadowMap.type = THREE.PCFShadowMap; // three.js r180 removed PCFSoftShadowMap and falls back to this
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0xe9edf2);
 const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 50);
@@ -74,7 +74,8 @@ function resize() {
 
 // --- playback ---------------------------------------------------------------------------
 
-const player = { root: null, mixer: null, action: null, frames: 0, fps: 30, playing: false, clock: new THREE.Clock() };
+const player = { root: null, mixer: null, action: null, frames: 0, fps: 30, playing: false, timer: new THREE.Timer() };
+player.timer.connect(document); // no jump in the motion after the tab was hidden
 
 function showFrame(frame) {
   player.action.time = Math.min(frame / player.fps, player.action.getClip().duration);
@@ -128,13 +129,20 @@ const preview = new THREE.Group();
 scene.add(preview);
 let zUp = false; // the model's frame is z-up: turned to three.js's +Y up as the GLB export does
 
+// Removes the preview; the last generation, hidden while it showed, comes back in view.
 function clearPreview() {
   for (const o of preview.children) o.geometry.dispose();
   preview.clear();
+  if (player.root && !player.root.visible) {
+    player.root.visible = true;
+    frameView(motionBounds());
+  }
 }
 
 function showPreview(placed, triangles, hand) {
-  clearPreview();
+  for (const o of preview.children) o.geometry.dispose();
+  preview.clear();
+  if (player.root) player.root.visible = false; // the preview alone: not mixed with the last generation
   // The model's frame to three.js's (x, y, z) → (x, z, −y) when z-up.
   const toView = (v) => {
     const out = new Float32Array(v.length);
@@ -170,11 +178,12 @@ function showPreview(placed, triangles, hand) {
 
 async function show(glb, summary) {
   const gltf = await new GLTFLoader().parseAsync(glb.buffer.slice(glb.byteOffset, glb.byteOffset + glb.byteLength), '');
-  clearPreview();
   if (player.root) {
     scene.remove(player.root);
     player.root.traverse((o) => o.geometry && o.geometry.dispose());
+    player.root = null;
   }
+  clearPreview();
   player.root = gltf.scene;
   player.root.traverse((o) => {
     if (!o.isMesh) return;
@@ -198,9 +207,10 @@ ui.scrubber.oninput = () => {
   showFrame(Number(ui.scrubber.value));
 };
 
-renderer.setAnimationLoop(() => {
+renderer.setAnimationLoop((timestamp) => {
   resize();
-  const dt = player.clock.getDelta();
+  player.timer.update(timestamp);
+  const dt = player.timer.getDelta();
   if (player.mixer && player.playing) {
     player.mixer.update(dt * Number(ui.speed.value));
     const frame = Math.min(Math.floor(player.action.time * player.fps), player.frames - 1);
@@ -230,7 +240,7 @@ function answer(type, data) {
 let ready = false; // the model is loaded
 
 function busy(on) {
-  ui.generate.disabled = on;
+  ui.generate.disabled = ui.nextSeed.disabled = on;
   ui.cancel.hidden = !on;
 }
 
@@ -242,6 +252,7 @@ const replies = {
   ready({ info }) {
     ui.object.length = 1;
     for (const name of info.objects) ui.object.add(new Option(name, name));
+    if (mesh) showUploadInPicker(); // a restarted worker (Cancel without isolation) keeps the upload
     zUp = info.upAxis === 'z';
     ui.steps.max = String(info.diffusionSteps);
     ui.progress.value = 0;
@@ -259,8 +270,8 @@ const replies = {
   async result({ glb, summary }) {
     lastGlb = glb;
     const t = summary.timings;
-    ui.summary.textContent = `${summary.handType} hand${summary.handType === 'both' ? 's' : ''}, ${summary.objectName || 'your mesh'}, ` +
-      `${summary.frames} frames (${(summary.frames / summary.fps).toFixed(1)} s), ${summary.contactPoints} contact points; ` +
+    ui.summary.textContent = `Seed ${summary.seed}: ${summary.handType} hand${summary.handType === 'both' ? 's' : ''}, ${summary.objectName || 'your mesh'}, ` +
+      `${summary.frames} frames (${(summary.frames / summary.fps).toFixed(1)} s), ${summary.touched} object points touched; ` +
       `${(t.total / 1000).toFixed(1)} s (diffusion ${(t.diffusion / 1000).toFixed(1)} s).`;
     // What the generation did unasked: words past the model's context, a text of no known
     // word, the mesh's placement.
@@ -277,7 +288,7 @@ const replies = {
     status(explain(message, code), true);
     for (const type of [...pending.keys()]) answer(type, null);
     busy(false);
-    ui.generate.disabled = !ready || code === 'out of memory'; // an aborted module needs a reload
+    ui.generate.disabled = ui.nextSeed.disabled = !ready || code === 'out of memory'; // an aborted module needs a reload
   },
 };
 
@@ -331,24 +342,49 @@ async function place() {
   status('Your mesh will be used, placed as shown (a right hand beside it for scale).');
 }
 
-ui.meshFile.onchange = async () => {
-  const file = ui.meshFile.files[0];
+// The object the next Generate uses is always the one the picker shows: an upload adds
+// and selects "your mesh: NAME"; choosing a catalogue entry drops the upload.
+const UPLOADED = '__uploaded';
+
+function showUploadInPicker() {
+  let option = ui.object.querySelector(`option[value="${UPLOADED}"]`);
+  if (!option) ui.object.add((option = new Option('', UPLOADED)));
+  option.textContent = `your mesh: ${mesh.name}`;
+  ui.object.value = UPLOADED;
+}
+
+function useCatalogue() {
   mesh = null;
   ui.meshInfo.textContent = '';
+  ui.meshFile.value = '';
   clearPreview();
-  if (!file) return;
+  ui.object.querySelector(`option[value="${UPLOADED}"]`)?.remove();
+}
+
+ui.meshFile.onchange = async () => {
+  const file = ui.meshFile.files[0];
+  if (!file) return; // the dialog was cancelled: the object stays as it was
   const format = file.name.split('.').pop().toLowerCase();
   const reply = await ask({ type: 'mesh', bytes: new Uint8Array(await file.arrayBuffer()), format });
   if (!reply) {
+    // Refused (the status line has the parser's words): the object stays what it was.
     ui.meshFile.value = '';
-    return; // the error is on the status line
+    const using = mesh ? `your earlier mesh ${mesh.name}` : ui.object.value ? `the catalogue's ${ui.object.value}` : 'the object the prompt names';
+    status(`${file.name} was not used (${ui.status.textContent.replace(/\.$/, '')}). Generate uses ${using}.`, true);
+    return;
   }
   mesh = { ...reply.mesh, name: file.name };
+  showUploadInPicker();
   await place();
+};
+ui.object.onchange = () => {
+  if (ui.object.value === UPLOADED || !mesh) return;
+  useCatalogue();
+  status(ui.object.value ? `The catalogue's ${ui.object.value} will be used.` : 'The object the prompt names will be used.');
 };
 ui.meshUp.onchange = ui.meshUnits.onchange = () => place();
 
-ui.generate.onclick = () => {
+function generate() {
   const seed = Number(ui.seed.value), steps = Number(ui.steps.value);
   if (!Number.isSafeInteger(seed) || seed < 0) return status('The seed must be a whole number, 0 or more.', true);
   if (!Number.isInteger(steps)) return status('The number of steps must be a whole number.', true);
@@ -356,11 +392,17 @@ ui.generate.onclick = () => {
   const options = { text: ui.prompt.value, seed, steps, sampler: ui.sampler.value };
   if (ui.hand.value) options.hand = ui.hand.value;
   if (mesh) options.object = { vertices: mesh.vertices, triangles: mesh.triangles, format: mesh.format, ...placementOptions() };
-  else if (ui.object.value) options.object = ui.object.value;
+  else if (ui.object.value && ui.object.value !== UPLOADED) options.object = ui.object.value;
   busy(true);
   ui.progress.value = 0;
   status('Reading the prompt and the object…');
   worker.postMessage({ type: 'generate', options });
+}
+ui.generate.onclick = generate;
+// Comparing seeds: the same job with the next seed, in one click.
+ui.nextSeed.onclick = () => {
+  ui.seed.value = String(Math.max(0, Math.floor(Number(ui.seed.value)) || 0) + 1);
+  generate();
 };
 
 ui.cancel.onclick = () => {
@@ -385,6 +427,8 @@ ui.downloadJson.onclick = async () => {
 // For the browser test (web/test/browser.test.mjs): where a hand vertex and the object are at a frame.
 window.text2hoiPage = {
   get frames() { return player.frames; },
+  // Whether the last generation is in view (it is hidden while an upload is previewed).
+  get generationVisible() { return Boolean(player.root?.visible); },
   // The preview's meshes and their bounds (three.js axes, metres).
   preview() {
     return preview.children.map((o) => {

@@ -63,14 +63,15 @@ const server = createServer((request, response) => {
     response.end(status === 404 ? `not found: ${path}${path === '/model.t2h.gguf' ? ` (no weight file at ${model}: pass --model)` : ''}\n` : 'method not allowed\n');
     return;
   }
-  response.writeHead(200, {
-    'Content-Type': types[extname(file)] || 'application/octet-stream',
-    'Content-Length': stat.size,
-    // The page's model cache compares this to the copy it holds.
-    ETag: `"${stat.size}-${Math.floor(stat.mtimeMs)}"`,
-    'Cache-Control': 'no-cache',
-    ...isolationHeaders,
-  });
+  // The page's model cache sends the ETag of the copy it holds: 304 while it is current.
+  const etag = `"${stat.size}-${Math.floor(stat.mtimeMs)}"`;
+  const headers = { ETag: etag, 'Cache-Control': 'no-cache', ...isolationHeaders };
+  if (request.headers['if-none-match'] === etag) {
+    response.writeHead(304, headers);
+    response.end();
+    return;
+  }
+  response.writeHead(200, { 'Content-Type': types[extname(file)] || 'application/octet-stream', 'Content-Length': stat.size, ...headers });
   if (request.method === 'HEAD') response.end();
   else createReadStream(file).pipe(response);
 });

@@ -16,16 +16,20 @@ let model = null;
 let generation = null; // the last one, kept for its JSON download
 let cancelFlag = null; // Int32Array over a SharedArrayBuffer: [0] = 1 asks to stop
 
-// The weight file's bytes: the cached copy while the server's ETag matches, else downloaded.
+// The weight file's bytes: the cached copy while the server's ETag matches (one
+// conditional GET: 304 Not Modified, no body), else downloaded and cached.
 async function weights(url) {
   const cache = self.caches ? await caches.open(CACHE) : null; // no Cache API outside secure contexts
-  const head = await fetch(url, { method: 'HEAD' });
-  if (!head.ok) throw new Error(`the weight file ${url}: HTTP ${head.status} (is the server given a weight file? node web/serve.mjs --model FILE)`);
   const cached = cache && (await cache.match(url));
-  if (cached && cached.headers.get('ETag') === head.headers.get('ETag')) return new Uint8Array(await cached.arrayBuffer());
-
-  const response = await fetch(url);
-  if (!response.ok) throw new Error(`the weight file ${url}: HTTP ${response.status}`);
+  const etag = cached && cached.headers.get('ETag');
+  // A request with its own If-None-Match bypasses the browser's HTTP cache (Fetch spec), so
+  // the 304 reaches us rather than being answered from that cache.
+  const response = await fetch(url, etag ? { headers: { 'If-None-Match': etag } } : {});
+  if (response.status === 304 && cached) {
+    await response.arrayBuffer(); // its empty body read to the end: the request completes
+    return new Uint8Array(await cached.arrayBuffer());
+  }
+  if (!response.ok) throw new Error(`the weight file ${url}: HTTP ${response.status} (is the server given a weight file? node web/serve.mjs --model FILE)`);
   const total = Number(response.headers.get('Content-Length')) || 0;
   const chunks = [];
   let loaded = 0;
@@ -71,8 +75,8 @@ const handlers = {
     // notices: one sentence each of what the generation did unasked (the words cut at the
     // model's context, a text without a known word, the mesh's placement).
     const { handType, objectName, frames, fps, timings, notices } = generation;
-    const contactPoints = generation.contact.contact.reduce((sum, c) => sum + c, 0);
-    postMessage({ type: 'result', glb, summary: { handType, objectName, frames, fps, timings, contactPoints, notices } }, [glb.buffer]);
+    const touched = generation.contact.touch.filter((t) => t >= 0.5).length; // a hand within 1.2 cm
+    postMessage({ type: 'result', glb, summary: { seed: options.seed ?? 0, handType, objectName, frames, fps, timings, touched, notices } }, [glb.buffer]);
   },
 
   json() {

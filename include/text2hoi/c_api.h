@@ -224,7 +224,8 @@ typedef enum t2h_array {
   T2H_ARRAY_TEXT_FEATURE = 12,    // [embed_dim] CLIP's text feature c_text
   T2H_ARRAY_RIGHT_REFINED = 13,   // [frames, 3 + 6·16] the refiner's, before settling
   T2H_ARRAY_LEFT_REFINED = 14,
-  T2H_ARRAY_OBJECT_COARSE = 15    // [frames, 9 | 10] the sampler's object vectors, before holding (hold.hpp)
+  T2H_ARRAY_OBJECT_COARSE = 15,   // [frames, 9 | 10] the sampler's object vectors, before holding (hold.hpp)
+  T2H_ARRAY_CONTACT_TOUCH = 16    // [N] where the final hands touch each point (touch.hpp): 1 touching … 0 none
 } t2h_array;
 
 typedef struct t2h_shape {
@@ -242,7 +243,7 @@ t2h_status_code t2h_generation_copy(const t2h_generation* generation, t2h_array 
 
 // --- export -----------------------------------------------------------------------
 
-// The animated GLB (both hands, the object, the contact map as heat colours) in bytes,
+// The animated GLB (both hands, the object, where the hands touch it as heat colours) in bytes,
 // and the JSON of every per-frame value (`count` includes the terminating NUL, which is
 // written too): exactly the files of `text2hoi generate --out … --json …`
 // (include/text2hoi/export.hpp). Each call encodes anew (milliseconds).
@@ -444,18 +445,19 @@ constexpr const char* c_array_names[] = {
     "T2H_ARRAY_RIGHT_PARAMS", "T2H_ARRAY_RIGHT_COARSE", "T2H_ARRAY_RIGHT_VERTICES", "T2H_ARRAY_RIGHT_JOINTS",
     "T2H_ARRAY_LEFT_PARAMS",  "T2H_ARRAY_LEFT_COARSE",  "T2H_ARRAY_LEFT_VERTICES",  "T2H_ARRAY_LEFT_JOINTS",
     "T2H_ARRAY_OBJECT_PARAMS", "T2H_ARRAY_OBJECT_POINTS", "T2H_ARRAY_CONTACT_PROBABILITY", "T2H_ARRAY_CONTACT",
-    "T2H_ARRAY_TEXT_FEATURE", "T2H_ARRAY_RIGHT_REFINED", "T2H_ARRAY_LEFT_REFINED", "T2H_ARRAY_OBJECT_COARSE"};
+    "T2H_ARRAY_TEXT_FEATURE", "T2H_ARRAY_RIGHT_REFINED", "T2H_ARRAY_LEFT_REFINED", "T2H_ARRAY_OBJECT_COARSE",
+    "T2H_ARRAY_CONTACT_TOUCH"};
 
 // The tensor behind `which`, or why there is none.
 inline CStatus c_array(const char* function, const t2h_generation* generation, const t2h_array& field, const Tensor*& out) {
   if (!generation) return c_null(function, "generation");
   const long long index = c_enum_value(field);
-  if (index < 0 || index > T2H_ARRAY_OBJECT_COARSE)
+  if (index < 0 || index > T2H_ARRAY_CONTACT_TOUCH)
     return CStatus(T2H_INVALID_ARGUMENT, std::string(function) + ": there is no array " + std::to_string(index));
   const t2h_array which = static_cast<t2h_array>(index);
   const Generation& g = generation->result;
-  if (which == T2H_ARRAY_OBJECT_COARSE) {
-    out = &g.object_coarse;
+  if (which == T2H_ARRAY_OBJECT_COARSE || which == T2H_ARRAY_CONTACT_TOUCH) {
+    out = which == T2H_ARRAY_OBJECT_COARSE ? &g.object_coarse : &g.contact_touch;
     return {};
   }
   const bool refined = which >= T2H_ARRAY_RIGHT_REFINED;

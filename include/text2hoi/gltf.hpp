@@ -36,6 +36,7 @@ struct GltfBody {
   std::vector<float> positions;      // [V, 3] rest positions (frame 0 for a deforming body)
   std::vector<uint32_t> triangles;   // [F, 3] vertex indices, counter-clockwise = front
   std::vector<float> colors;         // [V, 3] linear RGB in [0, 1], optional
+  std::vector<float> normals;        // [V, 3] unit, optional (else area-weighted from the triangles); rigid bodies only
   std::array<float, 4> base_color{0.8f, 0.8f, 0.8f, 1.f};
   float roughness = 0.6f;
   // Animation over GltfScene::frames, optional: either deforming...
@@ -177,6 +178,8 @@ inline Status check_body(const GltfBody& b, int frames) {
   for (float x : b.positions)
     if (!std::isfinite(x)) return bad("positions contain NaN or Inf");
   if (!b.colors.empty() && b.colors.size() != b.positions.size()) return bad("colors must be [V, 3] like positions");
+  if (!b.normals.empty() && (b.normals.size() != b.positions.size() || !b.frame_positions.empty()))
+    return bad("normals must be [V, 3] like positions, and only on a rigid body");
   const bool deforming = !b.frame_positions.empty();
   const bool rigid = !b.frame_translation.empty() || !b.frame_rotation.empty();
   if (deforming && rigid) return bad("a body is either deforming (frame_positions) or rigid (translation/rotation), not both");
@@ -236,7 +239,7 @@ inline Result<std::vector<uint8_t>> encode_glb(const GltfScene& scene) {
     for (size_t i = 0; i < scene.bodies.size(); ++i) {
       const GltfBody& b = scene.bodies[i];
       const size_t v = b.positions.size() / 3;
-      const std::vector<float> normals = vertex_normals(b.positions.data(), v, b.triangles);
+      const std::vector<float> normals = b.normals.empty() ? vertex_normals(b.positions.data(), v, b.triangles) : b.normals;
       const int pos = bin.add_floats(b.positions.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, true);
       const int nor = bin.add_floats(normals.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);
       const int col = b.colors.empty() ? -1 : bin.add_floats(b.colors.data(), v, 3, "VEC3", detail::GlbBuilder::array_buffer, false);

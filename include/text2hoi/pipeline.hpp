@@ -27,7 +27,7 @@
 //            shows; GenerateOptions::settle)
 //   held hands, object mesh → settle.hpp (not the release's: hands onto the held object,
 //            out of it, fingers curled onto it; GenerateOptions::settle)
-//   settled hands → hand.hpp vertices and joints
+//   settled hands → hand.hpp vertices and joints → touch.hpp where they touch the object
 // Random draws come from one rng.hpp generator seeded with options.seed (the sampler's
 // header documents which numbers each draw uses), so the same seed gives the same
 // result on every platform, and weights_tools/reference/pipeline.py replays it exactly.
@@ -72,6 +72,7 @@
 #include "sampler.hpp"
 #include "settle.hpp"
 #include "tokenizer.hpp"
+#include "touch.hpp"
 #include "verb.hpp"
 #include "weights.hpp"
 
@@ -151,6 +152,7 @@ struct Generation {
   std::vector<int64_t> object_point_vertex;  // mesh vertex of each point, −1 = surface sample
   Tensor contact_probability;     // [N]
   Tensor contact;                 // [N] 1 = contact, 0 = none (probability > threshold)
+  Tensor contact_touch;           // [N] how near the final hands came to each point (touch.hpp): 1 touching … 0 none
   Tensor text_feature;            // [embed_dim] c_text
   Placement placement;            // what was applied to ObjectInput::mesh (identity for the catalogue's)
   std::vector<std::string> notices;  // what the generation did that the caller did not ask for, one sentence each
@@ -553,6 +555,11 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
         !s)
       return s;
   }
+  const std::vector<float> touch = hand_touch(convention_, g.object_params.data(), L, {{g.left.present ? g.left.vertices.data() : nullptr,
+                                                                                        g.right.present ? g.right.vertices.data() : nullptr}, V},
+                                              g.object_points.data(), n, point_top.empty() ? nullptr : point_top.data());
+  g.contact_touch = Tensor(Shape{n});
+  std::copy(touch.begin(), touch.end(), g.contact_touch.data());
   g.timings.hands = detail::elapsed_ms(t0);
   g.timings.total = detail::elapsed_ms(start);
   return g;

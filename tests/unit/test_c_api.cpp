@@ -80,6 +80,7 @@ void check_same(const t2h_generation* c, t2h::Generation cpp, const t2h::ObjectI
                                                             {T2H_ARRAY_OBJECT_POINTS, &cpp.object_points},
                                                             {T2H_ARRAY_CONTACT_PROBABILITY, &cpp.contact_probability},
                                                             {T2H_ARRAY_CONTACT, &cpp.contact},
+                                                            {T2H_ARRAY_CONTACT_TOUCH, &cpp.contact_touch},
                                                             {T2H_ARRAY_TEXT_FEATURE, &cpp.text_feature}};
   for (const auto& [first, refined, motion] : hands) {
     if (!motion->present) {
@@ -345,8 +346,8 @@ TEST_CASE("bad options, unknown objects and absent hands") {
   CHECK(t2h_generation_copy(g, T2H_ARRAY_LEFT_JOINTS, nullptr, 0, &count, &err) == T2H_NOT_FOUND);
   CHECK(std::string(err.message) ==
         "t2h_generation_copy: T2H_ARRAY_LEFT_JOINTS: the generation has no left hand (its hand type is right)");
-  CHECK(t2h_generation_array(g, t2h_array(16), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
-  CHECK(std::string(err.message) == "t2h_generation_array: there is no array 16");
+  CHECK(t2h_generation_array(g, t2h_array(17), nullptr, nullptr, &err) == T2H_INVALID_ARGUMENT);
+  CHECK(std::string(err.message) == "t2h_generation_array: there is no array 17");
   t2h_generation_free(g);
 }
 

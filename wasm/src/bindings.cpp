@@ -143,6 +143,7 @@ class WasmGeneration {
     val contact = val::object();
     contact.set("probability", js_copy("Float32Array", g.contact_probability.data(), g.contact_probability.values().size()));
     contact.set("contact", js_copy("Float32Array", g.contact.data(), g.contact.values().size()));
+    contact.set("touch", js_copy("Float32Array", g.contact_touch.data(), g.contact_touch.values().size()));
     out.set("contact", contact);
     out.set("textFeature", js_copy("Float32Array", g.text_feature.data(), g.text_feature.values().size()));
     val timings = val::object();

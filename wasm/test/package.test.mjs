@@ -67,17 +67,22 @@ test('a generation in WebAssembly equals the native build\'s (same seed)', (t) =
     assert.equal(g[side].vertices.length, g.frames * g[side].vertexCount * 3);
   }
   diffs.contact = maxDifference(native.contact.probability, g.contact.probability);
+  diffs.touch = maxDifference(native.contact.touch, g.contact.touch);
   t.diagnostic(`max |wasm - native|: ${Object.entries(diffs).map(([k, v]) => `${k} ${v.toExponential(2)}`).join(', ')}`);
   const stages = (ms) => `${ms.total.toFixed(0)} ms (object ${ms.object.toFixed(0)}, diffusion ${ms.diffusion.toFixed(0)})`;
   t.diagnostic(`${request.steps} steps, ${g.frames} frames: wasm ${stages(g.timings)}, call ${wall.toFixed(0)} ms; native ${stages(native.timings_ms)}`);
-  for (const [what, d] of Object.entries(diffs)) assert.ok(d <= TOLERANCE, `${what}: ${d} > ${TOLERANCE}`);
+  for (const [what, d] of Object.entries(diffs)) {
+    // touch is a distance scaled by 1 / (2 cm − 4 mm): hand positions within TOLERANCE m move it by 62.5 times that.
+    const tolerance = what === 'touch' ? TOLERANCE / 0.016 : TOLERANCE;
+    assert.ok(d <= tolerance, `${what}: ${d} > ${tolerance}`);
+  }
   g.dispose();
 });
 
 // Every typed array of a generation (the fields index.d.ts lists), by name.
 function arrays(g) {
   const out = { 'object.params': g.object.params, 'object.points': g.object.points, 'contact.probability': g.contact.probability,
-    'contact.contact': g.contact.contact, textFeature: g.textFeature };
+    'contact.contact': g.contact.contact, 'contact.touch': g.contact.touch, textFeature: g.textFeature };
   for (const side of ['left', 'right']) {
     if (!g[side]) continue;
     for (const key of ['params', 'refined', 'coarse', 'vertices', 'joints']) out[`${side}.${key}`] = g[side][key];
