@@ -229,6 +229,7 @@ const cancelFlag = self.crossOriginIsolated ? new Int32Array(new SharedArrayBuff
 let worker = null;
 let mesh = null; // the uploaded mesh {vertices, triangles, format, name}, or null for the catalogue
 let lastGlb = null;
+let lastSummary = null, lastLoad = null; // the last result's summary, the model's load timings (bench/page_speed.mjs reads them)
 const pending = new Map(); // reply type ('mesh', 'place', 'json') → the resolve of the ask awaiting it
 
 // Resolves the ask awaiting replies of `type` (null: it failed).
@@ -249,7 +250,8 @@ const replies = {
     ui.progress.value = total ? loaded / total : 0;
     status(`Downloading the model: ${(loaded / 2 ** 20).toFixed(1)}${total ? ` of ${(total / 2 ** 20).toFixed(1)}` : ''} MB`);
   },
-  ready({ info }) {
+  ready({ info, timings }) {
+    lastLoad = timings;
     ui.object.length = 1;
     for (const name of info.objects) ui.object.add(new Option(name, name));
     if (mesh) showUploadInPicker(); // a restarted worker (Cancel without isolation) keeps the upload
@@ -269,6 +271,7 @@ const replies = {
   },
   async result({ glb, summary }) {
     lastGlb = glb;
+    lastSummary = summary;
     const t = summary.timings;
     ui.summary.textContent = `Seed ${summary.seed}: ${summary.handType} hand${summary.handType === 'both' ? 's' : ''}, ${summary.objectName || 'your mesh'}, ` +
       `${summary.frames} frames (${(summary.frames / summary.fps).toFixed(1)} s), ${summary.touched} object points touched; ` +
@@ -424,9 +427,11 @@ ui.downloadJson.onclick = async () => {
   if (reply) download(reply.text, 'text2hoi.json', 'application/json');
 };
 
-// For the browser test (web/test/browser.test.mjs): where a hand vertex and the object are at a frame.
+// For the browser test (web/test/browser.test.mjs) and bench/page_speed.mjs: what the page shows and how long it took.
 window.text2hoiPage = {
   get frames() { return player.frames; },
+  get summary() { return lastSummary; },
+  get loadTimings() { return lastLoad; },
   // Whether the last generation is in view (it is hidden while an upload is previewed).
   get generationVisible() { return Boolean(player.root?.visible); },
   // The preview's meshes and their bounds (three.js axes, metres).

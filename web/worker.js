@@ -8,6 +8,7 @@
 //   out: {type: 'download', loaded, total}  {type: 'ready', info}  {type: 'mesh', mesh}
 //        {type: 'place', placed, hand: {vertices, faces}}
 //        {type: 'progress', done, total}  {type: 'result', glb, summary}  {type: 'json', text}
+//   ready's timings and summary.timings (the generation's stages and its export) are ms.
 //        {type: 'error', message, code}
 import { loadModel, parseMesh } from '/text2hoi/index.js';
 
@@ -49,8 +50,13 @@ async function weights(url) {
 const handlers = {
   async load({ url, cancelFlag: flag }) {
     cancelFlag = flag || null;
-    model = await loadModel(await weights(url), { threads: self.crossOriginIsolated ? 0 : 1 });
-    postMessage({ type: 'ready', info: model.info });
+    const started = performance.now();
+    const bytes = await weights(url);
+    const fetched = performance.now();
+    model = await loadModel(bytes, { threads: self.crossOriginIsolated ? 0 : 1 });
+    // ms to get the weight file's bytes (download or cache) and to start the module on them
+    const timings = { weights: fetched - started, model: performance.now() - fetched };
+    postMessage({ type: 'ready', info: model.info, timings });
   },
 
   async mesh({ bytes, format }) {
@@ -71,10 +77,12 @@ const handlers = {
       return !(cancelFlag && Atomics.load(cancelFlag, 0));
     };
     generation = model.generate({ ...options, onProgress });
+    const exportStarted = performance.now();
     const glb = generation.exportGLB();
+    const timings = { ...generation.timings, export: performance.now() - exportStarted };
     // notices: one sentence each of what the generation did unasked (the words cut at the
     // model's context, a text without a known word, the mesh's placement).
-    const { handType, objectName, frames, fps, timings, notices } = generation;
+    const { handType, objectName, frames, fps, notices } = generation;
     const touched = generation.contact.touch.filter((t) => t >= 0.5).length; // a hand within 1.2 cm
     postMessage({ type: 'result', glb, summary: { seed: options.seed ?? 0, handType, objectName, frames, fps, timings, touched, notices } }, [glb.buffer]);
   },

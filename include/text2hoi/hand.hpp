@@ -29,8 +29,8 @@
 // The release: flat mean for GRAB and H2O, the model's mean pose for ARCTIC.
 //
 // Cost: one GEMM [frames, 9(J−1)] × [9(J−1), 3V] for the pose blend shapes over all frames,
-// then per frame a [V, J] × [J, 12] GEMM for the skinning transforms. Scratch is allocated
-// once per call, never per frame. forward() is const and keeps no state: safe to call
+// then per frame a [V, J] × [J, 12] GEMM for the skinning transforms (forward with a
+// VertexSubset: the subset's rows only). Scratch is allocated once per call, never per frame. forward() is const and keeps no state: safe to call
 // from several threads at once.
 //
 // Weight file (tensor names under the prefix, e.g. "hand.right." / "hand.left."; each hand
@@ -99,8 +99,26 @@ class HandLayer {
   // invalid_argument Status and nothing is written.
   Status forward(const HandInput& in, float* vertices, float* joints) const;
 
+  // A few vertices of many poses (settle.hpp's finger searches): forward's values of the
+  // vertices in `subset` only, frames × subset.vertices.size() × 3, equal to forward's up
+  // to rounding (the blend-shape GEMM runs over the subset's rows alone); no joints.
+  struct VertexSubset {
+    std::vector<int64_t> vertices;  // indices into 0 … V − 1
+    FloatBuffer posedirs;           // [3·|subset|, 9(J−1)] their rows
+    FloatBuffer weights;            // [|subset|, J]
+  };
+  VertexSubset vertex_subset(const std::vector<int64_t>& vertices) const;  // indices must be < V
+  Status forward(const HandInput& in, const VertexSubset& subset, float* vertices) const;
+
  private:
   Mat3 joint_rotation(const float* pose, PoseFormat format, int64_t joint) const;
+  Status check_input(const HandInput& in) const;
+  // v_shaped [3V] and the rest joints [3J]; per frame the rotations [J × 9] and the pose
+  // feature [9(J−1)]; the skinning transforms [J × 12] of one frame's rotations, its joint
+  // positions into joints (3 per joint) when not null.
+  void shape(const HandInput& in, float* v_shaped, float* rest) const;
+  void pose_features(const HandInput& in, float* rot, float* feature) const;
+  void skinning(const float* rot, const float* rest, float* global, float* skin, float* joints) const;
 
   TensorView v_template_, shapedirs_, posedirs_, j_regressor_, weights_, hands_mean_;
   std::vector<int64_t> faces_, parents_, tips_;
@@ -212,20 +230,88 @@ inline Mat3 HandLayer::joint_rotation(const float* pose, PoseFormat format, int6
   return axis_angle_to_matrix(aa.data());
 }
 
-inline Status HandLayer::forward(const HandInput& in, float* vertices, float* joints) const {
-  const int64_t nv = num_vertices_, nj = num_joints_, nout = num_output_joints(), frames = in.frames;
-  const int64_t pose_width = (in.format == PoseFormat::rot6d ? 6 : 3) * nj;
+inline Status HandLayer::check_input(const HandInput& in) const {
+  const int64_t pose_width = (in.format == PoseFormat::rot6d ? 6 : 3) * num_joints_;
   const int64_t pose_stride = in.pose_stride ? in.pose_stride : pose_width;
-  const int64_t trans_stride = in.translation_stride ? in.translation_stride : 3;
   auto bad = [](const std::string& m) { return Status(StatusCode::invalid_argument, "hand layer: " + m); };
-  if (frames < 0) return bad("frames is " + std::to_string(frames) + ", expected >= 0");
-  if (frames == 0) return ok_status();
+  if (in.frames < 0) return bad("frames is " + std::to_string(in.frames) + ", expected >= 0");
+  if (in.frames == 0) return ok_status();
   if (!in.pose) return bad("the pose pointer is null");
-  if (!vertices || !joints) return bad("an output pointer is null");
   if (pose_stride < pose_width)
     return bad("pose_stride " + std::to_string(pose_stride) + " is shorter than one frame's pose (" + std::to_string(pose_width) +
-               " floats for " + std::to_string(nj) + " joints)");
-  if (in.translation && trans_stride < 3) return bad("translation_stride " + std::to_string(trans_stride) + " is shorter than 3");
+               " floats for " + std::to_string(num_joints_) + " joints)");
+  if (in.translation && in.translation_stride && in.translation_stride < 3)
+    return bad("translation_stride " + std::to_string(in.translation_stride) + " is shorter than 3");
+  return ok_status();
+}
+
+inline void HandLayer::shape(const HandInput& in, float* v_shaped, float* rest) const {
+  const int64_t nv = num_vertices_;
+  std::copy(v_template_.data, v_template_.data + 3 * nv, v_shaped);
+  if (in.betas) gemm_nt(shapedirs_.data, in.betas, v_shaped, 3 * nv, 1, num_betas_, /*accumulate=*/true);
+  gemm_nn(j_regressor_.data, v_shaped, rest, num_joints_, 3, nv);
+}
+
+inline void HandLayer::pose_features(const HandInput& in, float* rot, float* feature) const {
+  const int64_t nj = num_joints_, nf = 9 * (nj - 1);
+  const int64_t pose_stride = in.pose_stride ? in.pose_stride : (in.format == PoseFormat::rot6d ? 6 : 3) * nj;
+  for (int64_t f = 0; f < in.frames; ++f) {
+    const float* pose = in.pose + f * pose_stride;
+    for (int64_t j = 0; j < nj; ++j) {
+      const Mat3 r = joint_rotation(pose, in.format, j);
+      std::copy(r.begin(), r.end(), rot + (f * nj + j) * 9);
+      if (j > 0)
+        for (int k = 0; k < 9; ++k) feature[f * nf + (j - 1) * 9 + k] = r[k] - (k % 4 == 0 ? 1.f : 0.f);
+    }
+  }
+}
+
+inline void HandLayer::skinning(const float* rot, const float* rest, float* global, float* skin, float* joints) const {
+  for (int64_t j = 0; j < num_joints_; ++j) {
+    const float* r = rot + j * 9;
+    const int64_t p = parents_[static_cast<size_t>(j)];
+    float local[12];
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) local[4 * a + b] = r[3 * a + b];
+      local[4 * a + 3] = rest[3 * j + a] - (p >= 0 ? rest[3 * p + a] : 0.f);
+    }
+    float* g = global + 12 * j;
+    if (p >= 0)
+      detail::compose_rigid(global + 12 * p, local, g);
+    else
+      std::copy(local, local + 12, g);
+    float* s = skin + 12 * j;
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) s[4 * a + b] = g[4 * a + b];
+      s[4 * a + 3] = g[4 * a + 3] - (g[4 * a] * rest[3 * j] + g[4 * a + 1] * rest[3 * j + 1] + g[4 * a + 2] * rest[3 * j + 2]);
+      if (joints) joints[3 * j + a] = g[4 * a + 3];
+    }
+  }
+}
+
+namespace detail {
+
+// out[v] = M_v · (out[v], 1) for count vertices, M_v the 3 × 4 rows of per_vertex[12 v …], then + t.
+inline void apply_skin(const float* per_vertex, int64_t count, const float* t, float* out) {
+  for (int64_t v = 0; v < count; ++v) {
+    const float* m = per_vertex + 12 * v;
+    float* o = out + 3 * v;
+    const float x = o[0], y = o[1], z = o[2];
+    for (int a = 0; a < 3; ++a) o[a] = m[4 * a] * x + m[4 * a + 1] * y + m[4 * a + 2] * z + m[4 * a + 3];
+  }
+  if (t)
+    for (int64_t v = 0; v < count; ++v)
+      for (int a = 0; a < 3; ++a) out[3 * v + a] += t[a];
+}
+
+}  // namespace detail
+
+inline Status HandLayer::forward(const HandInput& in, float* vertices, float* joints) const {
+  const int64_t nv = num_vertices_, nj = num_joints_, nout = num_output_joints(), frames = in.frames;
+  const int64_t trans_stride = in.translation_stride ? in.translation_stride : 3;
+  if (Status s = check_input(in); !s) return s;
+  if (frames == 0) return ok_status();
+  if (!vertices || !joints) return Status(StatusCode::invalid_argument, "hand layer: an output pointer is null");
 
   // Shape: v_shaped and the rest joints, once for all frames.
   const int64_t nf = 9 * (nj - 1);
@@ -237,65 +323,66 @@ inline Status HandLayer::forward(const HandInput& in, float* vertices, float* jo
   float* global = feature + frames * nf;   // J × 12: G_j
   float* skin = global + 12 * nj;          // J × 12: G_j · [I | −J_j]
   float* per_vertex = skin + 12 * nj;      // V × 12: Σ_j w_vj (G_j · [I | −J_j])
-  std::copy(v_template_.data, v_template_.data + 3 * nv, v_shaped);
-  if (in.betas) gemm_nt(shapedirs_.data, in.betas, v_shaped, 3 * nv, 1, num_betas_, /*accumulate=*/true);
-  gemm_nn(j_regressor_.data, v_shaped, rest, nj, 3, nv);
+  shape(in, v_shaped, rest);
 
   // Pose blend shapes for all frames in one GEMM, written straight into the output.
-  for (int64_t f = 0; f < frames; ++f) {
-    const float* pose = in.pose + f * pose_stride;
-    for (int64_t j = 0; j < nj; ++j) {
-      const Mat3 r = joint_rotation(pose, in.format, j);
-      std::copy(r.begin(), r.end(), rot + (f * nj + j) * 9);
-      if (j > 0)
-        for (int k = 0; k < 9; ++k) feature[f * nf + (j - 1) * 9 + k] = r[k] - (k % 4 == 0 ? 1.f : 0.f);
-    }
-  }
+  pose_features(in, rot, feature);
   gemm_nt(feature, posedirs_.data, vertices, frames, 3 * nv, nf);
 
   for (int64_t f = 0; f < frames; ++f) {
     float* vf = vertices + f * 3 * nv;
     float* jf = joints + f * 3 * nout;
     for (int64_t k = 0; k < 3 * nv; ++k) vf[k] += v_shaped[k];
-
-    for (int64_t j = 0; j < nj; ++j) {
-      const float* r = rot + (f * nj + j) * 9;
-      const int64_t p = parents_[static_cast<size_t>(j)];
-      float local[12];
-      for (int a = 0; a < 3; ++a) {
-        for (int b = 0; b < 3; ++b) local[4 * a + b] = r[3 * a + b];
-        local[4 * a + 3] = rest[3 * j + a] - (p >= 0 ? rest[3 * p + a] : 0.f);
-      }
-      float* g = global + 12 * j;
-      if (p >= 0)
-        detail::compose_rigid(global + 12 * p, local, g);
-      else
-        std::copy(local, local + 12, g);
-      float* s = skin + 12 * j;
-      for (int a = 0; a < 3; ++a) {
-        for (int b = 0; b < 3; ++b) s[4 * a + b] = g[4 * a + b];
-        s[4 * a + 3] = g[4 * a + 3] - (g[4 * a] * rest[3 * j] + g[4 * a + 1] * rest[3 * j + 1] + g[4 * a + 2] * rest[3 * j + 2]);
-        jf[3 * j + a] = g[4 * a + 3];
-      }
-    }
-
+    skinning(rot + f * nj * 9, rest, global, skin, jf);
     gemm_nn(weights_.data, skin, per_vertex, nv, 12, nj);
-    for (int64_t v = 0; v < nv; ++v) {
-      const float* m = per_vertex + 12 * v;
-      float* out = vf + 3 * v;
-      const float x = out[0], y = out[1], z = out[2];
-      for (int a = 0; a < 3; ++a) out[a] = m[4 * a] * x + m[4 * a + 1] * y + m[4 * a + 2] * z + m[4 * a + 3];
-    }
-
-    if (in.translation) {
-      const float* t = in.translation + f * trans_stride;
-      for (int64_t v = 0; v < nv; ++v)
-        for (int a = 0; a < 3; ++a) vf[3 * v + a] += t[a];
+    const float* t = in.translation ? in.translation + f * trans_stride : nullptr;
+    detail::apply_skin(per_vertex, nv, t, vf);
+    if (t)
       for (int64_t j = 0; j < nj; ++j)
         for (int a = 0; a < 3; ++a) jf[3 * j + a] += t[a];
-    }
     for (size_t k = 0; k < tips_.size(); ++k)
       for (int a = 0; a < 3; ++a) jf[3 * (nj + static_cast<int64_t>(k)) + a] = vf[3 * tips_[k] + a];
+  }
+  return ok_status();
+}
+
+inline HandLayer::VertexSubset HandLayer::vertex_subset(const std::vector<int64_t>& vertices) const {
+  VertexSubset s;
+  s.vertices = vertices;
+  const int64_t nf = 9 * (num_joints_ - 1);
+  for (int64_t v : vertices) {
+    T2H_ASSERT(v >= 0 && v < num_vertices_);
+    s.posedirs.insert(s.posedirs.end(), posedirs_.data + 3 * v * nf, posedirs_.data + (3 * v + 3) * nf);
+    s.weights.insert(s.weights.end(), weights_.data + v * num_joints_, weights_.data + (v + 1) * num_joints_);
+  }
+  return s;
+}
+
+inline Status HandLayer::forward(const HandInput& in, const VertexSubset& subset, float* vertices) const {
+  const int64_t nv = num_vertices_, nj = num_joints_, ns = static_cast<int64_t>(subset.vertices.size()), frames = in.frames;
+  const int64_t trans_stride = in.translation_stride ? in.translation_stride : 3;
+  if (Status s = check_input(in); !s) return s;
+  if (frames == 0 || ns == 0) return ok_status();
+  if (!vertices) return Status(StatusCode::invalid_argument, "hand layer: the output pointer is null");
+  const int64_t nf = 9 * (nj - 1);
+  FloatBuffer scratch(static_cast<size_t>(3 * nv + 3 * nj + frames * (9 * nj + nf) + 24 * nj + 12 * ns));
+  float* v_shaped = scratch.data();
+  float* rest = v_shaped + 3 * nv;
+  float* rot = rest + 3 * nj;
+  float* feature = rot + frames * 9 * nj;
+  float* global = feature + frames * nf;
+  float* skin = global + 12 * nj;
+  float* per_vertex = skin + 12 * nj;  // |subset| × 12
+  shape(in, v_shaped, rest);
+  pose_features(in, rot, feature);
+  gemm_nt(feature, subset.posedirs.data(), vertices, frames, 3 * ns, nf);
+  for (int64_t f = 0; f < frames; ++f) {
+    float* vf = vertices + f * 3 * ns;
+    for (int64_t i = 0; i < ns; ++i)
+      for (int a = 0; a < 3; ++a) vf[3 * i + a] += v_shaped[3 * subset.vertices[static_cast<size_t>(i)] + a];
+    skinning(rot + f * nj * 9, rest, global, skin, nullptr);
+    gemm_nn(subset.weights.data(), skin, per_vertex, ns, 12, nj);
+    detail::apply_skin(per_vertex, ns, in.translation ? in.translation + f * trans_stride : nullptr, vf);
   }
   return ok_status();
 }

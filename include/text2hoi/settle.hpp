@@ -477,6 +477,11 @@ struct SettledHand {
   std::array<Vec3d, 5> flex_axis{};
   Vec3d opposition_axis{}, adduction_axis{};  // the thumb base's turns
   std::vector<uint8_t> finger_vertex[5];  // [V] per finger: the vertices its curl moves
+  // Per finger, what its search poses: those vertices and its tip (the layer's subset), the
+  // tip's place in it, and which of them the depth check looks at (all but an added tip).
+  HandLayer::VertexSubset finger_subset[5];
+  int64_t finger_tip[5] = {};
+  std::vector<uint8_t> finger_checked[5];
   std::vector<float> vertices;            // [frames, V, 3] of params
   const uint8_t* hold = nullptr;          // SettleInput::hold's mask of this hand, or null
 };
@@ -643,6 +648,15 @@ inline Status prepare_hand(SettledHand& h, bool right, const SettleOptions& opti
       for (int d = 0; d < 3; ++d) e += std::pow(double(moved[static_cast<size_t>(3 * v + d)]) - verts[static_cast<size_t>(3 * v + d)], 2);
       h.finger_vertex[k][static_cast<size_t>(v)] = std::sqrt(e) > 1e-4;
     }
+    std::vector<int64_t> subset;
+    for (int64_t v = 0; v < nv; ++v)
+      if (h.finger_vertex[k][static_cast<size_t>(v)]) subset.push_back(v);
+    h.finger_checked[k].assign(subset.size(), 1);
+    const int64_t tip = layer.tip_vertices()[static_cast<size_t>(k)];
+    const auto at = std::find(subset.begin(), subset.end(), tip);
+    h.finger_tip[k] = at - subset.begin();
+    if (at == subset.end()) subset.push_back(tip), h.finger_checked[k].push_back(0);
+    h.finger_subset[k] = layer.vertex_subset(subset);
   }
   return ok_status();
 }
@@ -691,26 +705,26 @@ inline Status curl_fingers(SettledHand& h, const ObjectSurface& surface, const O
     };
     std::array<Best, 5> best{};
     std::vector<float> candidates, cand_vertices;
-    // Evaluates candidates[k] for each finger k and keeps each finger's best.
+    // Evaluates candidates[k] for each finger k (the finger's own vertices posed) and keeps each finger's best.
     auto search = [&](const std::array<std::vector<FingerMove>, 5>& tries) {
-      int64_t total = 0;
-      for (const auto& t : tries) total += static_cast<int64_t>(t.size());
-      candidates.resize(static_cast<size_t>(total * width));
-      int64_t row = 0;
-      for (int k = 0; k < 5; ++k)
-        for (const FingerMove& m : tries[static_cast<size_t>(k)]) {
-          float* x = candidates.data() + row++ * width;
-          std::copy(h.params + f * width, h.params + (f + 1) * width, x);
-          move_finger(h, k, m, x);
-        }
-      if (Status s = forward_hand(*h.layer, candidates.data(), total, cand_vertices); !s) return s;
-      row = 0;
       for (int k = 0; k < 5; ++k) {
-        const int64_t tip = h.layer->tip_vertices()[static_cast<size_t>(k)];
-        for (const FingerMove& m : tries[static_cast<size_t>(k)]) {
-          const float* cv = cand_vertices.data() + row++ * nv * 3;
-          if (any_deeper(surface, o, f, cv, nv, h.finger_vertex[k].data(), options.finger_depth, options.reach)) continue;
-          const double tip_distance = surface.distance(to_object(o, f, cv + 3 * tip), o.angle[static_cast<size_t>(f)], options.reach, nullptr);
+        const std::vector<FingerMove>& tried = tries[static_cast<size_t>(k)];
+        const int64_t count = static_cast<int64_t>(tried.size()), ns = static_cast<int64_t>(h.finger_subset[k].vertices.size());
+        candidates.resize(static_cast<size_t>(count * width));
+        for (int64_t row = 0; row < count; ++row) {
+          float* x = candidates.data() + row * width;
+          std::copy(h.params + f * width, h.params + (f + 1) * width, x);
+          move_finger(h, k, tried[static_cast<size_t>(row)], x);
+        }
+        cand_vertices.resize(static_cast<size_t>(count * ns * 3));
+        if (Status s = h.layer->forward(h.layer->network_input(candidates.data(), count), h.finger_subset[k], cand_vertices.data()); !s)
+          return s;
+        for (int64_t row = 0; row < count; ++row) {
+          const FingerMove& m = tried[static_cast<size_t>(row)];
+          const float* cv = cand_vertices.data() + row * ns * 3;
+          if (any_deeper(surface, o, f, cv, ns, h.finger_checked[k].data(), options.finger_depth, options.reach)) continue;
+          const double tip_distance =
+              surface.distance(to_object(o, f, cv + 3 * h.finger_tip[k]), o.angle[static_cast<size_t>(f)], options.reach, nullptr);
           const double turn = std::abs(m.curl) + std::abs(m.opposition) + std::abs(m.adduction);
           const double cost = std::abs(tip_distance - options.tip_gap) + options.curl_cost * turn;
           if (cost < best[static_cast<size_t>(k)].cost) best[static_cast<size_t>(k)] = {cost, tip_distance, m};

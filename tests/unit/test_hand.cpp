@@ -141,6 +141,28 @@ TEST_CASE("21 joints: 16 regressed, then the tips index, middle, pinky, ring, th
   }
 }
 
+TEST_CASE("a vertex subset: forward's vertices for those vertices, with betas and translation") {
+  const t2h::WeightFile& file = fixture(false);
+  const t2h::HandLayer layer = load(file, "hand.right");
+  const std::string c = "case.right.";
+  const t2h::TensorView x = reference(file, c + "rot6d.x");
+  t2h::HandInput in = layer.network_input(x.data, x.shape[0]);
+  in.betas = reference(file, c + "rot6d_betas.betas").data;
+  const Output all = run(layer, in);
+  const std::vector<int64_t> vertices = {745, 0, 317, 777, 400, 401, 12};  // any order, the tips among them
+  const t2h::HandLayer::VertexSubset subset = layer.vertex_subset(vertices);
+  std::vector<float> some(size_t(in.frames) * vertices.size() * 3, -1.f);
+  REQUIRE(layer.forward(in, subset, some.data()));
+  double worst = 0;
+  for (int64_t f = 0; f < in.frames; ++f)
+    for (size_t i = 0; i < vertices.size(); ++i)
+      for (int a = 0; a < 3; ++a)
+        worst = std::max(worst, double(std::fabs(some[(size_t(f) * vertices.size() + i) * 3 + a] - all.vertices[size_t((f * 778 + vertices[i]) * 3 + a)])));
+  CHECK(worst <= 1e-6);  // metres: the blend-shape GEMM over 21 rows instead of 2334
+  in.pose = nullptr;
+  CHECK(layer.forward(in, subset, some.data()).code() == t2h::StatusCode::invalid_argument);
+}
+
 TEST_CASE("hand layer: bad weight files give a Status naming the problem") {
   const t2h::WeightFile& file = fixture(true);
   t2h::Result<t2h::HandLayer> wrong_prefix = t2h::HandLayer::load(file, "hand.middle");
