@@ -13,7 +13,8 @@
 // the GLB export; "call" is the whole generate + export as its caller waits for it (the
 // CLI: its process, model load and file writes included; the page: click to "Done").
 // "ready" is the page's load to "Model … ready" with the model in its cache (weights:
-// cache read; model: module start and parse).
+// cache read; model: module start and parse). Chromium draws WebGL with SwiftShader, on
+// the CPU: the page's "call" includes drawing the first frames of the result.
 import { execFileSync, spawn } from 'node:child_process';
 import { mkdirSync, readFileSync, writeFileSync } from 'node:fs';
 import { dirname, join, resolve } from 'node:path';
@@ -130,6 +131,9 @@ async function page(isolated) {
     const call = performance.now() - started;
     const status = await p.textContent('#status');
     if (status !== 'Done: playing.') throw new Error(`the page (${isolated ? 'isolated' : 'not isolated'}): ${status}`);
+    // Paused, so that its drawing (WebGL on the CPU here: SwiftShader takes both cores while
+    // it plays) does not slow the other runs.
+    await p.click('#play');
     return { ...(await p.evaluate(() => window.text2hoiPage.summary.timings)), call };
   };
 }

@@ -63,12 +63,20 @@ scene.add(ground);
 const grid = new THREE.GridHelper(2, 40, 0xb4bcc8, 0xcfd5dd);
 scene.add(grid);
 
+// The view is drawn only when something in it changed (a played frame, the camera, the
+// scene, the canvas size): a still view costs nothing, which leaves the CPU to the
+// generation where WebGL itself runs on it (a machine without a GPU).
+let dirty = true;
+const requestRender = () => { dirty = true; };
+controls.addEventListener('change', requestRender);
+
 function resize() {
   const { clientWidth: w, clientHeight: h } = ui.canvas;
   if (ui.canvas.width !== Math.floor(w * renderer.getPixelRatio()) || ui.canvas.height !== Math.floor(h * renderer.getPixelRatio())) {
     renderer.setSize(w, h, false);
     camera.aspect = w / h;
     camera.updateProjectionMatrix();
+    requestRender();
   }
 }
 
@@ -82,6 +90,7 @@ function showFrame(frame) {
   player.mixer.update(0);
   ui.scrubber.value = String(frame);
   ui.frame.textContent = `${frame + 1} / ${player.frames}`;
+  requestRender();
 }
 
 function setPlaying(playing) {
@@ -121,6 +130,7 @@ function frameView({ box, floor }) {
   key.target.position.copy(center);
   Object.assign(key.shadow.camera, { left: -radius * 2, right: radius * 2, top: radius * 2, bottom: -radius * 2, near: 0.01, far: radius * 12 });
   key.shadow.camera.updateProjectionMatrix();
+  requestRender();
 }
 
 // What the view shows before a generation: the uploaded mesh as it will be placed, with a
@@ -133,6 +143,7 @@ let zUp = false; // the model's frame is z-up: turned to three.js's +Y up as the
 function clearPreview() {
   for (const o of preview.children) o.geometry.dispose();
   preview.clear();
+  requestRender();
   if (player.root && !player.root.visible) {
     player.root.visible = true;
     frameView(motionBounds());
@@ -216,8 +227,11 @@ renderer.setAnimationLoop((timestamp) => {
     const frame = Math.min(Math.floor(player.action.time * player.fps), player.frames - 1);
     ui.scrubber.value = String(frame);
     ui.frame.textContent = `${frame + 1} / ${player.frames}`;
+    dirty = true;
   }
-  controls.update();
+  controls.update(); // while damping eases the camera, 'change' asks for the next frame
+  if (!dirty) return;
+  dirty = false;
   renderer.render(scene, camera);
 });
 
@@ -397,6 +411,7 @@ function generate() {
   if (mesh) options.object = { vertices: mesh.vertices, triangles: mesh.triangles, format: mesh.format, ...placementOptions() };
   else if (ui.object.value && ui.object.value !== UPLOADED) options.object = ui.object.value;
   busy(true);
+  setPlaying(false); // the last result holds still while the next is computed: the CPU is the generation's
   ui.progress.value = 0;
   status('Reading the prompt and the object…');
   worker.postMessage({ type: 'generate', options });

@@ -56,8 +56,9 @@
 // the articulation angle as geometry.hpp poses it; the distance is the nearer part's.
 // Everything is double precision; the result depends on nothing but its inputs.
 // weights_tools/reference/settle.py is the same procedure in numpy (tests/unit/test_settle.cpp
-// compares them). Cost: the finger search's hand-layer passes and distances, about 1 s for
-// 128 frames of both hands on 2 threads; frames run in parallel on the generation's pool.
+// compares them). Cost: the finger search's hand-layer passes (each finger's own vertices
+// only) and distances, 0.3 s for 128 frames of both hands on 2 threads (0.5 s posing whole
+// hands); frames run in parallel on the generation's pool.
 #pragma once
 
 #include <algorithm>
