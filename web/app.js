@@ -154,6 +154,7 @@ function showPreview(placed, triangles, hand) {
   for (const o of preview.children) o.geometry.dispose();
   preview.clear();
   if (player.root) player.root.visible = false; // the preview alone: not mixed with the last generation
+  setPlaying(false); // nor drawn while hidden
   // The model's frame to three.js's (x, y, z) → (x, z, −y) when z-up.
   const toView = (v) => {
     const out = new Float32Array(v.length);
