@@ -144,10 +144,10 @@ inline void display_mesh(const TriangleMesh& mesh, const uint8_t* vertex_top, Di
     return it->second + static_cast<uint32_t>((a < b ? i : k - i) - 1);
   };
   std::vector<uint32_t> grid;  // (i, j) → vertex, row i holding j = 0 … k − i
+  std::vector<size_t> row(static_cast<size_t>(k + 1));  // where row i starts in grid
   for (size_t t = 0; t < mesh.triangles.size(); t += 3) {
     const std::array<uint32_t, 3> c{mesh.triangles[t], mesh.triangles[t + 1], mesh.triangles[t + 2]};
     grid.clear();
-    std::vector<size_t> row(static_cast<size_t>(k + 1));
     for (int64_t i = 0; i <= k; ++i) {
       row[static_cast<size_t>(i)] = grid.size();
       for (int64_t j = 0; j <= k - i; ++j) {  // a + i/k (b − a) + j/k (c − a)
