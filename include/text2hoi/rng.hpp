@@ -36,6 +36,7 @@ enum class RngStream : uint64_t {
   step_noise = 4,      // ε of every sampler step
   surface_points = 5,  // extra object points sampled on a mesh with too few vertices
   verb_motion = 6,     // the parameters of a verb's object motion (verb.hpp; not the release's)
+  imputation = 7,      // the noise of known values in the sampler (imputation.hpp; not the release's)
 };
 
 class Rng {

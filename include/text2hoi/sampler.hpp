@@ -21,6 +21,8 @@
 //   x̂0 = f(x_t, t);  x_{t−1} = x̂0 · β_t √ᾱ_prev,t/(1 − ᾱ_t) + x_t · (1 − ᾱ_prev,t) √α_t/(1 − ᾱ_t)
 //                             + exp(½ log σ²_t) · ε_t,   with ε_0 = 0.
 // No clamping of x̂0. Classifier-free guidance happens inside f (DenoiserCondition::guidance).
+// Known values (SamplerOptions::imputation: an object path, keyframes, a continuation's first
+// frames) are imputed around these steps as imputation.hpp describes.
 //
 // Fewer steps (SamplerOptions::steps = K, 2 ≤ K < T; 0 = all T):
 //   the steps kept are t_k = round(k (T − 1)/(K − 1)), k = 0 … K−1 (improved-diffusion's
@@ -55,6 +57,7 @@
 #include <vector>
 
 #include "denoiser.hpp"
+#include "imputation.hpp"
 #include "rng.hpp"
 #include "status.hpp"
 #include "weights.hpp"
@@ -107,6 +110,8 @@ struct SamplerOptions {
   int64_t steps = 0;
   SamplerMethod method = SamplerMethod::ddpm;
   float ddim_eta = 0.f;  // DDIM's η in [0, 1]: 0 deterministic, 1 as much noise as DDPM
+  // Known values of the motion (imputation.hpp); empty = none.
+  Imputation imputation;
   // Called after every step with (steps done, total steps); returning false stops the
   // loop, and sample() returns StatusCode::cancelled.
   std::function<bool(int64_t done, int64_t total)> progress;
@@ -233,6 +238,10 @@ inline Status sample(const Denoiser& net, const Schedule& base, const DenoiserCo
   if (condition.right_hand) runs.push_back({z.right_offset(), frames * z.hand_features});
   runs.push_back({z.object_offset(), frames * z.object_features});
 
+  Result<detail::ImputationRun> known = detail::ImputationRun::prepare(options.imputation, z, frames, condition.left_hand, condition.right_hand);
+  if (!known) return known.status();
+  const int passes = known->passes();
+
   const uint64_t size = static_cast<uint64_t>(z.motion_size());
   FloatBuffer x(size, 0.f), x0(size), noise(size);
   const Rng rng(options.seed);
@@ -240,38 +249,46 @@ inline Status sample(const Denoiser& net, const Schedule& base, const DenoiserCo
 
   for (int64_t k = steps - 1; k >= 0; --k) {
     const int64_t t = schedule.timestep(k);
-    if (Status s = net.denoise(x.data(), t, ws, x0.data()); !s) return s;
+    const size_t i = static_cast<size_t>(k);
+    const float bar = schedule.alpha_bars()[i], prev = schedule.alpha_bars_prev()[i];
     // x_prev = a · x̂0 + b · x_t + sigma · ε (DDPM's posterior, or DDIM's update written the same way).
     float a, b, sigma;
     if (options.method == SamplerMethod::ddpm) {
       const Schedule::Step c = schedule.step(k);
       a = c.coef_x0, b = c.coef_xt, sigma = k > 0 ? c.sigma : 0.f;
     } else {
-      const size_t i = static_cast<size_t>(k);
-      const float bar = schedule.alpha_bars()[i], prev = schedule.alpha_bars_prev()[i];
       sigma = options.ddim_eta * std::sqrt((1.f - prev) / (1.f - bar)) * std::sqrt(1.f - bar / prev);
       const float direction = std::sqrt(std::max(0.f, 1.f - prev - sigma * sigma)) / std::sqrt(1.f - bar);
       a = std::sqrt(prev) - direction * std::sqrt(bar);
       b = direction;
     }
-    for (const Run& r : runs) {
-      float* xr = x.data() + r.begin;
-      const float* pr = x0.data() + r.begin;
-      if (sigma > 0.f) {
-        float* e = noise.data() + r.begin;
-        rng.normal(RngStream::step_noise, uint64_t(t) * size + uint64_t(r.begin), e, uint64_t(r.count));
-        for (int64_t i = 0; i < r.count; ++i) {
-          const float mean = pr[i] * a + xr[i] * b;
-          xr[i] = mean + sigma * e[i];
+    for (int pass = 0; pass < passes; ++pass) {
+      if (known->active()) known->replace_known(x.data(), bar, rng, t, pass);
+      if (Status s = net.denoise(x.data(), t, ws, x0.data()); !s) return s;
+      for (const Run& r : runs) {
+        float* xr = x.data() + r.begin;
+        const float* pr = x0.data() + r.begin;
+        if (sigma > 0.f) {
+          float* e = noise.data() + r.begin;
+          if (pass == 0)
+            rng.normal(RngStream::step_noise, uint64_t(t) * size + uint64_t(r.begin), e, uint64_t(r.count));
+          else
+            rng.normal(RngStream::imputation, known->noise_index(t, pass, 1) + uint64_t(r.begin), e, uint64_t(r.count));
+          for (int64_t j = 0; j < r.count; ++j) {
+            const float mean = pr[j] * a + xr[j] * b;
+            xr[j] = mean + sigma * e[j];
+          }
+        } else {
+          for (int64_t j = 0; j < r.count; ++j) xr[j] = pr[j] * a + xr[j] * b;
         }
-      } else {
-        for (int64_t i = 0; i < r.count; ++i) xr[i] = pr[i] * a + xr[i] * b;
       }
+      if (pass + 1 < passes) known->renoise(x.data(), bar / prev, rng, t, pass);
     }
     if (options.progress && !options.progress(steps - k, steps))
       return Status(StatusCode::cancelled, "sampler: cancelled by the progress callback after step " + std::to_string(steps - k) + " of " +
                                                std::to_string(steps));
   }
+  if (known->active()) known->finish(x.data());
   std::copy(x.begin(), x.end(), motion);
   return ok_status();
 }

@@ -55,6 +55,15 @@ void check_sampling(const t2h::WeightFile& file, const t2h::Denoiser& net, const
   options.method = how.data[1] != 0 ? t2h::SamplerMethod::ddim : t2h::SamplerMethod::ddpm;
   options.ddim_eta = how.data[2];
   const int64_t steps = options.steps == 0 ? schedule.steps() : options.steps;
+  if (file.find_tensor(c + ".weight")) {  // known values (imputation.hpp)
+    const t2h::TensorView w = part(file, c + ".weight"), v = part(file, c + ".value");
+    auto how_known = file.int_tensor(c + ".imputation", {2});
+    REQUIRE(how_known);
+    options.imputation.weight.assign(w.data, w.data + w.numel());
+    options.imputation.value.assign(v.data, v.data + v.numel());
+    options.imputation.passes = static_cast<int>((*how_known)[0]);
+    options.imputation.border_frames = (*how_known)[1];
+  }
   int64_t calls = 0;
   options.progress = [&](int64_t done, int64_t total) {
     CHECK(done == ++calls);
@@ -78,6 +87,10 @@ void check_sampling(const t2h::WeightFile& file, const t2h::Denoiser& net, const
   std::printf("  sample.%-18s T %4lld steps %4lld  max|err| %.3g  (max|ref| %.3g, tolerance %.3g)  %.2f s\n", name.c_str(),
               static_cast<long long>(schedule.steps()), static_cast<long long>(steps), err, ref, tol, seconds);
   CHECK_MESSAGE(err <= tol, name << ": max error " << err);
+  // Where a value is given with weight 1, the result is that value exactly.
+  const t2h::Imputation& known = options.imputation;
+  for (size_t i = 0; i < known.weight.size(); ++i)
+    if (known.weight[i] == 1.f) REQUIRE(motion[i] == known.value[i]);
 }
 
 }  // namespace
@@ -160,6 +173,95 @@ TEST_CASE("sampler: fewer steps (respaced DDPM, DDIM) vs PyTorch with the same n
 TEST_CASE("sampler: classifier-free guidance vs PyTorch") {
   const t2h::Schedule full = load_schedule(fixture(), "diffusion");
   for (const char* name : {"small_guided", "small_guided_zero"}) check_sampling(fixture(), small_model(), full, name);
+}
+
+TEST_CASE("sampler: known values (imputation) vs PyTorch: object keyframes, hand frames, resampling, DDPM and DDIM") {
+  const t2h::Schedule full = load_schedule(fixture(), "diffusion");
+  for (const char* name : {"known_object_ddpm", "known_hands_ddim", "known_resample", "known_resample_ddim"})
+    check_sampling(fixture(), small_model(), full, name);
+}
+
+TEST_CASE("sampler: no known values give the plain sampler's bits; bad known values are refused before any step") {
+  const t2h::Denoiser& net = small_model();
+  const t2h::Schedule full = load_schedule(fixture(), "diffusion");
+  const std::string c = "case.sample.small_ddim_10";
+  const t2h::DenoiserCondition cond{part(fixture(), c + ".text").data, part(fixture(), c + ".object").data, 6, false, true};
+  const t2h::DenoiserSizes& z = net.sizes();
+  const size_t size = static_cast<size_t>(z.motion_size());
+  t2h::SamplerOptions plain;
+  plain.steps = 10;
+  plain.method = t2h::SamplerMethod::ddim;
+  std::vector<float> a(size), b(size);
+  REQUIRE(t2h::sample(net, full, cond, plain, a.data()));
+  // All-zero weights: imputation runs but changes nothing (same noise streams for the rest).
+  t2h::SamplerOptions zero = plain;
+  zero.imputation.weight.assign(size, 0.f);
+  zero.imputation.value.assign(size, 0.f);
+  REQUIRE(t2h::sample(net, full, cond, zero, b.data()));
+  CHECK(a == b);
+
+  int64_t steps_run = 0;
+  auto refused = [&](t2h::SamplerOptions o, const std::string& words) {
+    o.progress = [&](int64_t, int64_t) { return ++steps_run, true; };
+    std::vector<float> m(size, 7.f);
+    const t2h::Status s = t2h::sample(net, full, cond, o, m.data());
+    CHECK(s.code() == t2h::StatusCode::invalid_argument);
+    CHECK_MESSAGE(s.message().find(words) != std::string::npos, s.message());
+    CHECK(std::all_of(m.begin(), m.end(), [](float v) { return v == 7.f; }));
+  };
+  t2h::SamplerOptions o = zero;
+  o.imputation.weight.pop_back();
+  refused(o, "motion layout's");
+  o = zero;
+  o.imputation.weight[size_t(z.object_offset() + 6 * z.object_features)] = 1.f;  // frame 6 of 6
+  refused(o, "object frame 6 feature 0 is given, but the motion has 6 frames");
+  o = zero;
+  o.imputation.weight[3] = 1.f;  // the left hand, absent
+  refused(o, "left hand frame 0 feature 3 is given, but the motion has no left hand");
+  o = zero;
+  o.imputation.weight[size_t(z.object_offset())] = 1.5f;
+  refused(o, "not in [0, 1]");
+  o = zero;
+  o.imputation.weight[size_t(z.object_offset())] = NAN;
+  refused(o, "not in [0, 1]");
+  o = zero;
+  o.imputation.weight[size_t(z.object_offset() + 1)] = 1.f;
+  o.imputation.value[size_t(z.object_offset() + 1)] = INFINITY;
+  refused(o, "object frame 0 feature 1 is not a finite number");
+  o = zero;
+  o.imputation.passes = 0;
+  refused(o, "passes");
+  o.imputation.passes = t2h::Imputation::max_passes + 1;
+  refused(o, "passes");
+  o = zero;
+  o.imputation.border_frames = -1;
+  refused(o, "border");
+  CHECK(steps_run == 0);
+}
+
+TEST_CASE("imputation: impose_known sets the given values and blends the border") {
+  // One channel, 9 frames, known 1.0 at frame 4 over a motion of 0: a tent of width B.
+  std::vector<float> rows(9, 0.f), weight(9, 0.f), value(9, 0.f);
+  weight[4] = 1.f, value[4] = 1.f;
+  t2h::impose_known(rows.data(), weight.data(), value.data(), 9, 1, 2);
+  const std::vector<float> tent{0, 0, 1.f / 3, 2.f / 3, 1, 2.f / 3, 1.f / 3, 0, 0};
+  for (size_t f = 0; f < 9; ++f) CHECK(rows[f] == doctest::Approx(tent[f]));
+  // Two known frames close together: the shift between them never overshoots the residuals.
+  rows.assign(9, 0.f), weight.assign(9, 0.f), value.assign(9, 0.f);
+  weight[3] = weight[5] = 1.f, value[3] = value[5] = 1.f;
+  t2h::impose_known(rows.data(), weight.data(), value.data(), 9, 1, 8);
+  CHECK(rows[4] == doctest::Approx(1.f));
+  for (float v : rows) CHECK(v <= 1.f + 1e-6f);
+  // A soft weight is blended and moves nothing around it; B = 0 moves nothing.
+  rows.assign(9, 2.f), weight.assign(9, 0.f), value.assign(9, 0.f);
+  weight[2] = 0.25f;
+  t2h::impose_known(rows.data(), weight.data(), value.data(), 9, 1, 3);
+  CHECK(rows[2] == doctest::Approx(1.5f));
+  CHECK(rows[1] == 2.f);
+  weight[2] = 1.f;
+  t2h::impose_known(rows.data(), weight.data(), value.data(), 9, 1, 0);
+  CHECK(rows[2] == 0.f);
+  CHECK(rows[3] == 2.f);
 }
 
 TEST_CASE("schedule: respacing") {

@@ -21,7 +21,7 @@ import math
 
 import torch
 
-__all__ = ["cosine_betas", "Schedule", "texthom_denoiser", "ReleaseNoise"]
+__all__ = ["cosine_betas", "Schedule", "Known", "impose_known", "texthom_denoiser", "ReleaseNoise"]
 
 
 def cosine_betas(T: int = 1000, s: float = 0.008, max_beta: float = 0.999) -> torch.Tensor:
@@ -128,7 +128,7 @@ class Schedule:
         direction = torch.sqrt(torch.clamp(1 - prev - sigma * sigma, min=0)) / torch.sqrt(1 - bar)
         return torch.sqrt(prev) - direction * torch.sqrt(bar), direction, sigma
 
-    def sample(self, denoise, x_T, noise_fn, t_start=None, method="ddpm", eta=0.0):
+    def sample(self, denoise, x_T, noise_fn, t_start=None, method="ddpm", eta=0.0, known=None):
         """The release's DDPM loop over a tuple of streams (left, right, object); on a
         respaced schedule the same loop over its steps (the denoiser and noise_fn get
         the original timestep), or with method "ddim" DDIM's update with this eta.
@@ -140,24 +140,98 @@ class Schedule:
                 it is called before ``denoise`` at each step, as the release
                 draws its noise.  Not called at t = 0.
             t_start: first step (default T - 1).
+            known: None, or a ``Known`` (not the release's): values imputed as
+                include/text2hoi/imputation.hpp describes.
         Returns:
             tuple of x_0 samples.
         """
         xs = tuple(x_T)
         start = self.T - 1 if t_start is None else t_start
+        passes = known.passes if known is not None else 1
         for k in range(start, -1, -1):
             t = self.timesteps[k]
-            if method == "ddpm":
-                noises = noise_fn(t) if k > 0 else (None,) * len(xs)
-                preds = denoise(xs, t)
-                xs = tuple(self.p_sample(p, x, k, n) for p, x, n in zip(preds, xs, noises))
-            else:
-                a, b, sigma = self.ddim_coefficients(k, eta)
-                noises = noise_fn(t) if float(sigma) > 0 else None
-                preds = denoise(xs, t)
-                xs = tuple(p * a + x * b + (sigma * noises[i] if noises is not None else 0)
-                           for i, (p, x) in enumerate(zip(preds, xs)))
+            bar, prev = self.alpha_bars[k], self.alpha_prev_bars[k]
+            for u in range(passes):
+                if known is not None:
+                    eta_known = known.noise(t, u, 0)
+                    xs = tuple(w * (torch.sqrt(bar) * v + torch.sqrt(1 - bar) * e) + (1 - w) * x if w.any() else x
+                               for x, w, v, e in zip(xs, known.weight, known.value, eta_known))
+                if method == "ddpm":
+                    if k > 0:
+                        noises = noise_fn(t) if u == 0 else known.noise(t, u, 1)
+                    else:
+                        noises = (None,) * len(xs)
+                    preds = denoise(xs, t)
+                    xs = tuple(self.p_sample(p, x, k, n) for p, x, n in zip(preds, xs, noises))
+                else:
+                    a, b, sigma = self.ddim_coefficients(k, eta)
+                    noises = (noise_fn(t) if u == 0 else known.noise(t, u, 1)) if float(sigma) > 0 else None
+                    preds = denoise(xs, t)
+                    xs = tuple(p * a + x * b + (sigma * noises[i] if noises is not None else 0)
+                               for i, (p, x) in enumerate(zip(preds, xs)))
+                if u + 1 < passes:
+                    keep = bar / prev
+                    xs = tuple(torch.sqrt(keep) * x + torch.sqrt(1 - keep) * e
+                               for x, e in zip(xs, known.noise(t, u, 2)))
+        if known is not None:
+            xs = tuple(impose_known(x, w, v, known.border_frames, known.frames) for x, w, v in zip(xs, known.weight, known.value))
         return xs
+
+
+class Known:
+    """Known values for ``Schedule.sample`` (include/text2hoi/imputation.hpp).
+
+    weight, value: tuples of tensors shaped as the streams ([B, L, F]); weight in [0, 1].
+    noise: callable (t, pass, kind) -> tuple of noise tensors like the streams (kind 0:
+    the known entries' forward noise, 1: a resampling pass's step noise, 2: its renoising).
+    frames: the motion's valid frames (the border blend stays inside them)."""
+
+    def __init__(self, weight, value, noise, frames, passes=1, border_frames=8):
+        self.weight, self.value, self.noise = tuple(weight), tuple(value), noise
+        self.frames, self.passes, self.border_frames = frames, passes, border_frames
+
+
+def impose_known(x, weight, value, border_frames, frames):
+    """x <- value where weight = 1 (blended where 0 < weight < 1), and the free entries
+    (weight = 0) within border_frames of a fully known frame of their channel shifted by
+    its residual, faded linearly (imputation.hpp, steps 4 and 5). x, weight, value:
+    [B, L, F]; only frames < ``frames`` are touched."""
+    x = x.clone()
+    L, B = frames, border_frames
+    xs, ws, vs = x[:, :L], weight[:, :L], value[:, :L]
+    hard = ws == 1
+    residual = torch.where(hard, vs - xs, torch.zeros_like(xs))
+    blended = torch.where(ws > 0, ws * vs + (1 - ws) * xs, xs)
+    if B > 0:
+        # For each entry: the distance to the nearest hard frame before and after (within B).
+        frame = torch.arange(L).view(1, L, 1).expand_as(xs)
+        big = L + B + 1
+        before = torch.full_like(xs, big, dtype=torch.long)
+        after = torch.full_like(xs, big, dtype=torch.long)
+        r_before, r_after = torch.zeros_like(xs), torch.zeros_like(xs)
+        for d in range(B, -1, -1):  # nearer hard frames overwrite farther ones
+            if d >= L:
+                continue
+            src = hard[:, :L - d] if d else hard
+            here = torch.zeros_like(hard)
+            here[:, d:] = src  # a hard frame at f - d
+            r_src = torch.zeros_like(xs)
+            r_src[:, d:] = residual[:, :L - d]
+            before = torch.where(here, torch.full_like(before, d), before)
+            r_before = torch.where(here, r_src, r_before)
+            there = torch.zeros_like(hard)
+            there[:, :L - d] = hard[:, d:]  # a hard frame at f + d
+            r_dst = torch.zeros_like(xs)
+            r_dst[:, :L - d] = residual[:, d:]
+            after = torch.where(there, torch.full_like(after, d), after)
+            r_after = torch.where(there, r_dst, r_after)
+        w_b = torch.where(before <= B, 1 - before.float() / (B + 1), torch.zeros_like(xs))
+        w_a = torch.where(after <= B, 1 - after.float() / (B + 1), torch.zeros_like(xs))
+        total = w_b + w_a
+        shift = (w_b * r_before + w_a * r_after) / torch.clamp(total, min=1)
+        blended = torch.where((ws == 0) & (total > 0), blended + shift, blended)
+    x[:, :L] = blended
+    return x
 
 
 def texthom_denoiser(model, obj_feat, enc_text, valid_mask_lhand=None, valid_mask_rhand=None,

@@ -21,7 +21,8 @@ Cases, as tensors "case.<name>.<part>":
               (0 = all), ddim?, eta, guidance], expected: the reference's loop (Schedule.respaced(steps)
               .sample) replaying the noise of rng.hpp
               (x_T from stream 3 at its motion-layout index, step t's noise from stream 4
-              at t * motion_size + index).
+              at t * motion_size + index). Cases with known values (imputation.hpp) add
+              weight and value (motion layout) and imputation i64 [passes, border_frames].
   schedule.*  the reference schedule tensors for T 1000 and the step coefficients
               [T, 3] = (coef_x0, coef_xt, sigma).
 Also broken copies of the small model ("bad_*") for the load-error tests.
@@ -49,6 +50,7 @@ SMALL_FRAMES = 12
 PAPER = dict(hand_nfeats=99, obj_nfeats=9, latent_dim=512, ff_size=1024, num_layers=8, num_heads=4,
              clip_dim=512, obj_feat_dim=2052, max_len=5000)
 PAPER_FRAMES = 150
+MAX_PASSES = 32  # imputation.hpp: Imputation::max_passes
 
 
 def make_model(config, random_tables):
@@ -121,7 +123,9 @@ def denoise_case(put, name, model, layout, n, left, right, t, gen):
 
 
 def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen, steps=0, method="ddpm", eta=0.0,
-                guidance=1.0):
+                guidance=1.0, known=None):
+    """known: None or (weight, value, passes, border_frames), weight and value flat in the
+    motion layout: the case then also has "weight", "value" and imputation i64 [passes, border]."""
     text = torch.randn(1, model.embed_text.in_features, generator=gen)
     obj = torch.randn(1, model.embed_obj.in_features, generator=gen)
     size = layout.size
@@ -130,17 +134,45 @@ def sample_case(put, name, model, layout, schedule, n, left, right, seed, gen, s
     def noise(t):
         return layout.split(rng.normal(seed, rng.STEP_NOISE, t * size, size))
 
+    imputation = None
+    if known is not None:
+        weight, value, passes, border = known
+
+        def known_noise(t, u, kind):  # imputation.hpp's index: ((t P + u) 3 + kind) N + offset
+            return layout.split(rng.normal(seed, rng.IMPUTATION, ((t * MAX_PASSES + u) * 3 + kind) * size, size))
+
+        imputation = diffusion.Known(layout.split(weight), layout.split(value), known_noise, n, passes, border)
     denoise = diffusion.texthom_denoiser(model, obj, text, *layout.masks(n, left, right), guidance=guidance)
     start = time.perf_counter()
     with torch.no_grad():
-        out = schedule.respaced(steps or schedule.T).sample(denoise, x_T, noise, method=method, eta=eta)
+        out = schedule.respaced(steps or schedule.T).sample(denoise, x_T, noise, method=method, eta=eta, known=imputation)
     seconds = time.perf_counter() - start
     print(f"  sample.{name}: T {schedule.T}, steps {steps or schedule.T} {method} eta {eta} guidance {guidance}, frames {n}, "
-          f"hands {int(left)}{int(right)}: reference {seconds:.1f} s")
+          f"hands {int(left)}{int(right)}{', imputed' if known else ''}: reference {seconds:.1f} s")
     expected = np.where(layout.valid(n, left, right), layout.join(out), 0.0)
     put(f"case.sample.{name}", text=text[0], object=obj[0], expected=expected)
     put(f"case.sample.{name}", params=np.array([n, left, right, seed], np.int64))
     put(f"case.sample.{name}", sampler=np.array([steps, method == "ddim", eta, guidance], np.float32))
+    if known is not None:
+        put(f"case.sample.{name}", weight=weight, value=value, imputation=np.array([passes, border], np.int64))
+
+
+def known_values(layout, gen, object_frames=(), object_features=3, hand_frames=(), hand_features=None, soft=False):
+    """(weight, value) in the motion layout: object features [0, object_features) given on
+    object_frames, and for each (hand, frame) in hand_frames the hand's features
+    [0, hand_features) (None: all); soft adds a weight of 0.5 on the frame after each
+    object keyframe."""
+    weight = np.zeros(layout.size, np.float32)
+    h, o = layout.frames * layout.hand, layout.obj
+    for f in object_frames:
+        weight[2 * h + f * o: 2 * h + f * o + object_features] = 1
+        if soft and f + 1 < layout.frames and f + 1 not in object_frames:
+            weight[2 * h + (f + 1) * o: 2 * h + (f + 1) * o + object_features] = 0.5
+    for hand, f in hand_frames:
+        start = hand * h + f * layout.hand
+        weight[start: start + (hand_features or layout.hand)] = 1
+    value = np.where(weight > 0, 0.5 * torch.randn(layout.size, generator=gen).numpy(), 0).astype(np.float32)
+    return weight, value
 
 
 class Override:
@@ -217,6 +249,17 @@ def main(out_path, slow):
     # Classifier-free guidance: the conditional and unconditional passes, combined.
     sample_case(put, "small_guided", small, lay, full, 10, True, True, 3, gen, steps=20, method="ddim", guidance=2.5)
     sample_case(put, "small_guided_zero", small, lay, full, 7, False, True, 4, gen, steps=12, guidance=0.0)
+    # Known values (imputation.hpp): object keyframes (position; soft weights), hand frames
+    # (a whole first frame, a wrist-only last frame), resampling passes, DDPM and DDIM.
+    sample_case(put, "known_object_ddpm", small, lay, full, 10, True, True, 21, gen,
+                known=(*known_values(lay, gen, object_frames=(0, 4, 8), soft=True), 1, 3))
+    sample_case(put, "known_hands_ddim", small, lay, full, 9, True, True, 22, gen, steps=15, method="ddim", eta=0.3,
+                known=(*known_values(lay, gen, hand_frames=((0, 0), (1, 0), (1, 8)), hand_features=None), 1, 4))
+    sample_case(put, "known_resample", small, lay, full, 8, False, True, 23, gen, steps=12, guidance=1.5,
+                known=(*known_values(lay, gen, object_frames=range(8), object_features=10, hand_frames=((1, 7),),
+                                     hand_features=3), 3, 2))
+    sample_case(put, "known_resample_ddim", small, lay, full, 11, True, False, 24, gen, steps=10, method="ddim",
+                known=(*known_values(lay, gen, object_frames=(2, 3), hand_frames=((0, 10),), hand_features=9), 2, 0))
 
     coefficients = torch.stack([torch.stack([*full.posterior_coefficients(t), full.posterior_std(t)])
                                 for t in range(full.T)])
