@@ -71,6 +71,18 @@ const char* usage =
     "      --precision P      fp32 (default, the release's numbers) or bf16: the denoiser's\n"
     "                         transformer products in bfloat16, faster on a CPU with\n"
     "                         AVX512-BF16 (elsewhere fp32, with a note)\n"
+    "      --object-path FILE.json\n"
+    "                         what the motion must do: object keyframes or a whole path\n"
+    "                         (position, optional rotation and lid angle per frame), hand\n"
+    "                         frames (docs/constraints.md has the schema); the object is at\n"
+    "                         each keyframe exactly, the rest is generated around them\n"
+    "      --continue PREV.json\n"
+    "                         start where an earlier generation ended (its --json output):\n"
+    "                         its last --overlap frames, hands and object, are this one's\n"
+    "                         first; its hands and object unless --hand / --object say else\n"
+    "      --overlap K        frames shared with PREV.json, 1 … its length (default 10)\n"
+    "      --resample R       resampling passes per diffusion step for the constraints,\n"
+    "                         1 … 32 (default 1 or the file's): R× the diffusion's time\n"
     "      --no-refine        skip the hand refiner (the sampler's hands as they are)\n"
     "      --no-settle        skip holding and settling (the object moved only in a\n"
     "                         gripping hand, the verb's motion, the hands onto it and out\n"
@@ -202,7 +214,9 @@ void handle_signals() {
 }
 
 int generate(int argc, char** argv) {
-  std::string text, weights, object, out = "text2hoi.glb", json;
+  std::string text, weights, object, out = "text2hoi.glb", json, path_file, continue_file;
+  uint64_t overlap = 10, resample = 0;  // --overlap, --resample (0 = not given)
+  bool overlap_given = false;
   t2h::GenerateOptions options;
   bool force = false, quiet = false, have_text = false;
   uint64_t max_triangles = 0;  // --object-max-triangles; 0 = the whole mesh
@@ -212,13 +226,23 @@ int generate(int argc, char** argv) {
     if (arg == "--weights" || arg == "--object" || arg == "--seed" || arg == "--frames" || arg == "--hand" || arg == "--out" ||
         arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta" ||
         arg == "--threads" || arg == "--guidance" || arg == "--up" || arg == "--units" || arg == "--fit" ||
-        arg == "--object-max-triangles" || arg == "--precision") {
+        arg == "--object-max-triangles" || arg == "--precision" || arg == "--object-path" || arg == "--continue" || arg == "--overlap" ||
+        arg == "--resample") {
       const char* v = value();
       if (!v) return bad_usage(arg + " needs a value");
       if (arg == "--weights") weights = v;
       if (arg == "--object") object = v;
       if (arg == "--out") out = v;
       if (arg == "--json") json = v;
+      if (arg == "--object-path") path_file = v;
+      if (arg == "--continue") continue_file = v;
+      if (arg == "--overlap") {
+        if (!parse_u64(v, overlap) || overlap < 1 || overlap > 100000)
+          return bad_usage(std::string("--overlap must be a positive whole number of frames, got '") + v + "'");
+        overlap_given = true;
+      }
+      if (arg == "--resample" && (!parse_u64(v, resample) || resample < 1 || resample > uint64_t(t2h::Imputation::max_passes)))
+        return bad_usage("--resample must be a whole number 1 … " + std::to_string(t2h::Imputation::max_passes) + ", got '" + v + "'");
       if (arg == "--seed" && !parse_u64(v, options.seed)) return bad_usage(std::string("--seed must be a whole number 0 … 2^64-1, got '") + v + "'");
       if (arg == "--frames") {
         uint64_t frames = 0;
@@ -321,6 +345,8 @@ int generate(int argc, char** argv) {
   if (placement_asked && !object_is_file)
     return bad_usage("--up, --units, --fit and --keep-placement apply to a mesh file given with --object");
   if (max_triangles && !object_is_file) return bad_usage("--object-max-triangles applies to a mesh file given with --object");
+  if (overlap_given && continue_file.empty()) return bad_usage("--overlap applies to --continue PREV.json");
+  if (resample && path_file.empty() && continue_file.empty()) return bad_usage("--resample applies to --object-path or --continue");
   if (!has_extension(out, ".glb")) return bad_usage("--out must name a .glb file, got '" + out + "'");
   if (!json.empty() && t2h::detail::same_file(out, json))
     return bad_usage("--out and --json name the same file ('" + out + "', '" + json + "'): give each its own");
@@ -355,6 +381,35 @@ int generate(int argc, char** argv) {
     return bad_usage(std::string("the weight file's catalogue has ") + (names.empty() ? "no objects" : "no meshes") +
                      ": pass the object's mesh with --object FILE");
   }
+
+  // Constraints: the path file's, then a continuation's first frames (checked against the
+  // model now; their frames once the length is known, before the diffusion).
+  const int64_t hand_features = pipeline.denoiser().sizes().hand_features;
+  if (!path_file.empty()) {
+    t2h::Result<t2h::detail::Bytes> bytes = t2h::detail::read_file_bytes(path_file);
+    if (!bytes) return fail("--object-path: " + bytes.status().message());
+    t2h::Result<t2h::MotionConstraints> c = t2h::parse_constraints(std::string(reinterpret_cast<const char*>(bytes->data), bytes->size));
+    if (!c) return fail(path_file + ": " + c.status().message());
+    options.constraints = std::move(*c);
+  }
+  if (!continue_file.empty()) {
+    t2h::Result<t2h::detail::Bytes> bytes = t2h::detail::read_file_bytes(continue_file);
+    if (!bytes) return fail("--continue: " + bytes.status().message());
+    t2h::Result<t2h::JsonContinuation> previous = t2h::continuation_from_json(
+        std::string(reinterpret_cast<const char*>(bytes->data), bytes->size), pipeline.object_convention(), hand_features, int64_t(overlap));
+    if (!previous) return fail(continue_file + ": " + previous.status().message());
+    t2h::MotionConstraints& c = options.constraints;
+    c.object.insert(c.object.end(), previous->constraints.object.begin(), previous->constraints.object.end());
+    c.hands.insert(c.hands.end(), previous->constraints.hands.begin(), previous->constraints.hands.end());
+    if (!options.hand)
+      options.hand = previous->hands[0] && previous->hands[1] ? t2h::HandType::both : previous->hands[0] ? t2h::HandType::left : t2h::HandType::right;
+    if (object.empty()) {
+      if (previous->object_name.empty() || std::find(names.begin(), names.end(), previous->object_name) == names.end())
+        return bad_usage("--continue: " + continue_file + " was made with a mesh of your own: pass it again with --object");
+      options.object.name = previous->object_name;
+    }
+  }
+  if (resample) options.constraints.passes = static_cast<int>(resample);
 
   // The outputs can be written: checked now, not after the generation.
   handle_signals();

@@ -47,6 +47,8 @@ add_test(NAME hold COMMAND test_hold)
 
 t2h_unit_test(test_touch unit/test_touch.cpp)
 add_test(NAME touch COMMAND test_touch)
+t2h_unit_test(test_constraints unit/test_constraints.cpp)
+add_test(NAME constraints COMMAND test_constraints)
 
 t2h_unit_test(test_gltf unit/test_gltf.cpp)
 add_test(NAME gltf COMMAND test_gltf)

@@ -57,6 +57,7 @@
 #include <vector>
 
 #include "clip.hpp"
+#include "constraints.hpp"
 #include "cvae.hpp"
 #include "denoiser.hpp"
 #include "geometry.hpp"
@@ -119,6 +120,10 @@ struct GenerateOptions {
   // (about 1.6× faster per step where the CPU has AVX512-BF16; elsewhere it runs fp32 and
   // a notice says so). Not the release's numbers: its output is exact in fp32 only.
   Precision precision = Precision::fp32;
+  // What the motion must do (constraints.hpp): object keyframes or a whole path, hand frames,
+  // a continuation (continuation_of). With an automatic length the motion is made long
+  // enough for the last frame named.
+  MotionConstraints constraints;
   // Called after every diffusion step with (steps done, total); returning false cancels
   // the generation (StatusCode::cancelled).
   std::function<bool(int64_t done, int64_t total)> progress;
@@ -169,6 +174,14 @@ class Pipeline {
   static Result<Pipeline> load(const WeightFile& file);
 
   Result<Generation> generate(const GenerateOptions& options) const;
+  // Constraints that continue `previous` (a generation of this model): its last `overlap`
+  // frames, hands and object, become the next generation's first (constraints.hpp).
+  Result<MotionConstraints> continuation_of(const Generation& previous, int64_t overlap) const {
+    return t2h::continuation_of(convention_, previous.object_params.data(), previous.object_params.cols(),
+                                {previous.left.present ? previous.left.params.data() : nullptr,
+                                 previous.right.present ? previous.right.params.data() : nullptr},
+                                denoiser_.sizes().hand_features, previous.frames, overlap);
+  }
 
   const std::vector<std::string>& object_names() const { return object_names_; }
   struct CatalogueObject {
@@ -203,7 +216,7 @@ class Pipeline {
  private:
   Result<std::vector<float>> encode_text(const std::string& text, TokenizeReport* report) const;
   Status hold_and_settle(Generation& g, const TriangleMesh& mesh, const uint8_t* vertex_top, const std::vector<uint8_t>& point_top,
-                         const Rng& rng) const;
+                         const Rng& rng, const MotionConstraints& constraints) const;
   static Result<CatalogueObject> read_catalogue_object(const WeightFile& file, const std::string& name);
 
   Tokenizer tokenizer_;
@@ -428,7 +441,16 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
     Result<int64_t> frames = length_.frames(c_text, z.data());
     if (!frames) return frames.status();
     g.frames = std::max<int64_t>(*frames, 1);
+    const int64_t last = options.constraints.last_frame();
+    if (last >= g.frames && last < sizes.max_frames) {
+      g.notices.push_back("the length model gave " + std::to_string(g.frames) + " frames; the constraints name frame " + std::to_string(last) +
+                          ", so the motion has " + std::to_string(last + 1));
+      g.frames = last + 1;
+    }
   }
+  const bool left = has_left_hand(g.hand_type), right = has_right_hand(g.hand_type);
+  Result<Imputation> known = imputation_of(options.constraints, sizes, convention_, g.frames, left, right);
+  if (!known) return known.status();
   g.timings.text = detail::elapsed_ms(start);
 
   // Object: points, features, contact map, the condition F.
@@ -474,7 +496,6 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
 
   // Diffusion.
   t0 = clock::now();
-  const bool left = has_left_hand(g.hand_type), right = has_right_hand(g.hand_type);
   g.precision = options.precision;
   if (g.precision == Precision::bf16 && !bf16_supported()) {
     g.precision = Precision::fp32;
@@ -487,6 +508,7 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   sampler.method = options.sampler;
   sampler.ddim_eta = options.ddim_eta;
   sampler.progress = options.progress;
+  if (!options.constraints.empty()) sampler.imputation = std::move(*known);
   FloatBuffer motion(static_cast<size_t>(sizes.motion_size()));
   if (Status s = sample(denoiser_, schedule_, cond, sampler, motion.data()); !s) return s;
   g.timings.diffusion = detail::elapsed_ms(t0);
@@ -541,9 +563,17 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
     if (present[h]) hands[h]->params = hands[h]->refined;
   if (options.settle) {
     t0 = clock::now();
-    if (Status s = hold_and_settle(g, *mesh, vertex_top, point_top, rng); !s) return s;
+    if (Status s = hold_and_settle(g, *mesh, vertex_top, point_top, rng, options.constraints); !s) return s;
     g.timings.settle = detail::elapsed_ms(t0);
   }
+  // The given hand entries, put back after the refiner and settling changed them.
+  if (!options.constraints.hands.empty())
+    for (int h = 0; h < 2; ++h)
+      if (present[h]) {
+        const int64_t offset = h == 0 ? 0 : sizes.right_offset();
+        impose_known(hands[h]->params.data(), sampler.imputation.weight.data() + offset, sampler.imputation.value.data() + offset, L, H,
+                     options.constraints.border_frames);
+      }
 
   // Final hands.
   t0 = clock::now();
@@ -567,7 +597,7 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
 
 // hold.hpp's plan, verb.hpp's motion, the hands attached, then settle.hpp on the held frames.
 inline Status Pipeline::hold_and_settle(Generation& g, const TriangleMesh& mesh, const uint8_t* vertex_top,
-                                        const std::vector<uint8_t>& point_top, const Rng& rng) const {
+                                        const std::vector<uint8_t>& point_top, const Rng& rng, const MotionConstraints& constraints) const {
   const int64_t L = g.frames, n = g.object_points.rows();
   Result<ObjectSurface> surface = ObjectSurface::build(mesh, vertex_top);
   if (!surface) return surface.status();
@@ -602,7 +632,8 @@ inline Status Pipeline::hold_and_settle(Generation& g, const TriangleMesh& mesh,
     }
   adjust_plan(vs, *plan, L);
 
-  const ObjectPath path = held_path(scene, *plan, sampled, verb_shape(vs));
+  ObjectPath path = held_path(scene, *plan, sampled, verb_shape(vs));
+  pin_object_path(constraints, convention_, path);
   if (Status s = attach_hands(scene, *plan, sampled, path, hands); !s) return s;
   write_object_path(convention_, path, g.object_params.data());
   HandMotion* motions[2] = {&g.left, &g.right};
