@@ -457,6 +457,13 @@ if(T2H_BUILD_EXAMPLES)
     set_tests_properties(cli_${case} PROPERTIES PASS_REGULAR_EXPRESSION " passed, 0 failed" TIMEOUT 300)
   endforeach()
 
+  # Constrained generation (issue #34; tests/cli_constraints.py says what each does).
+  foreach(case object_path continue refused)
+    add_test(NAME cli_constraints_${case} COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/cli_constraints.py $<TARGET_FILE:text2hoi_cli>
+      ${T2H_FIXTURES}/cli_constraints ${case})
+    set_tests_properties(cli_constraints_${case} PROPERTIES PASS_REGULAR_EXPRESSION " passed, 0 failed" TIMEOUT 300)
+  endforeach()
+
   # A failed run leaves the file it would have replaced as it was (--force or not).
   add_test(NAME cli_failed_run_keeps_output COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:text2hoi_cli>
     -DDIR=${T2H_CLI_BAD} -P ${CMAKE_CURRENT_SOURCE_DIR}/failed_run_keeps_output.cmake)

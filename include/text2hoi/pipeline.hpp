@@ -633,8 +633,18 @@ inline Status Pipeline::hold_and_settle(Generation& g, const TriangleMesh& mesh,
   adjust_plan(vs, *plan, L);
 
   ObjectPath path = held_path(scene, *plan, sampled, verb_shape(vs));
-  pin_object_path(constraints, convention_, path);
-  if (Status s = attach_hands(scene, *plan, sampled, path, hands); !s) return s;
+  const ObjectPath* planned_on = &sampled;
+  if (!constraints.object.empty()) {
+    // The path bent through the keyframes may lift or move the object where no hand held
+    // it: the holds are planned again on that path (without the verb's changes to the plan,
+    // such as put down's letting go at 3/4: the caller's path says when the object moves),
+    // and the hands carry it as it is.
+    pin_object_path(constraints, convention_, path);
+    plan = plan_holds(scene, path, {hands[0], hands[1]});
+    if (!plan) return plan.status();
+    planned_on = &path;
+  }
+  if (Status s = attach_hands(scene, *plan, *planned_on, path, hands); !s) return s;
   write_object_path(convention_, path, g.object_params.data());
   HandMotion* motions[2] = {&g.left, &g.right};
   for (int h = 0; h < 2; ++h)
