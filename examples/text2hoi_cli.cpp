@@ -56,8 +56,9 @@ const char* usage =
     "                         (vertex clustering; the generation samples, holds and settles\n"
     "                         on the mesh as it is): a small file for a large mesh\n"
     "      --seed N           random seed, 0 … 2^64-1 (default 0): same seed, same result\n"
-    "      --frames N         motion length in frames, 1 … the model's maximum (default:\n"
-    "                         predicted from TEXT)\n"
+    "      --frames N         motion length in frames (default: predicted from TEXT); past\n"
+    "                         the model's maximum (150 for the release), overlapping windows\n"
+    "                         of TEXT continuing each other, up to 100000\n"
     "      --hand H           left, right or both (default: the hands TEXT names, else\n"
     "                         predicted from TEXT by CLIP similarity)\n"
     "      --hand-by-clip     the hand type by CLIP similarity alone, as the release does\n"
@@ -80,7 +81,12 @@ const char* usage =
     "                         start where an earlier generation ended (its --json output):\n"
     "                         its last --overlap frames, hands and object, are this one's\n"
     "                         first; its hands and object unless --hand / --object say else\n"
-    "      --overlap K        frames shared with PREV.json, 1 … its length (default 10)\n"
+    "      --then TEXT        then do TEXT (repeat for more): one sequence, each prompt\n"
+    "                         continuing the one before (its first --overlap frames are\n"
+    "                         the last of the one before), one object, one output file;\n"
+    "                         --frames is then each prompt's length\n"
+    "      --overlap K        frames shared with PREV.json, or between the prompts of a\n"
+    "                         sequence or the windows of a long motion (default 10)\n"
     "      --resample R       resampling passes per diffusion step for the constraints,\n"
     "                         1 … 32 (default 1 or the file's): R× the diffusion's time\n"
     "      --no-refine        skip the hand refiner (the sampler's hands as they are)\n"
@@ -216,6 +222,7 @@ void handle_signals() {
 int generate(int argc, char** argv) {
   std::string text, weights, object, out = "text2hoi.glb", json, path_file, continue_file;
   uint64_t overlap = 10, resample = 0;  // --overlap, --resample (0 = not given)
+  std::vector<std::string> then;        // --then, in order
   bool overlap_given = false;
   t2h::GenerateOptions options;
   bool force = false, quiet = false, have_text = false;
@@ -227,7 +234,7 @@ int generate(int argc, char** argv) {
         arg == "--json" || arg == "--steps" || arg == "--sampler" || arg == "--eta" ||
         arg == "--threads" || arg == "--guidance" || arg == "--up" || arg == "--units" || arg == "--fit" ||
         arg == "--object-max-triangles" || arg == "--precision" || arg == "--object-path" || arg == "--continue" || arg == "--overlap" ||
-        arg == "--resample") {
+        arg == "--resample" || arg == "--then") {
       const char* v = value();
       if (!v) return bad_usage(arg + " needs a value");
       if (arg == "--weights") weights = v;
@@ -236,6 +243,10 @@ int generate(int argc, char** argv) {
       if (arg == "--json") json = v;
       if (arg == "--object-path") path_file = v;
       if (arg == "--continue") continue_file = v;
+      if (arg == "--then") {
+        if (t2h::Tokenizer::blank(v)) return bad_usage("--then needs a TEXT: say what the hands do next");
+        then.push_back(v);
+      }
       if (arg == "--overlap") {
         if (!parse_u64(v, overlap) || overlap < 1 || overlap > 100000)
           return bad_usage(std::string("--overlap must be a positive whole number of frames, got '") + v + "'");
@@ -345,7 +356,6 @@ int generate(int argc, char** argv) {
   if (placement_asked && !object_is_file)
     return bad_usage("--up, --units, --fit and --keep-placement apply to a mesh file given with --object");
   if (max_triangles && !object_is_file) return bad_usage("--object-max-triangles applies to a mesh file given with --object");
-  if (overlap_given && continue_file.empty()) return bad_usage("--overlap applies to --continue PREV.json");
   if (resample && path_file.empty() && continue_file.empty()) return bad_usage("--resample applies to --object-path or --continue");
   if (!has_extension(out, ".glb")) return bad_usage("--out must name a .glb file, got '" + out + "'");
   if (!json.empty() && t2h::detail::same_file(out, json))
@@ -361,8 +371,18 @@ int generate(int argc, char** argv) {
   const t2h::Pipeline& pipeline = model->pipeline();
 
   // The options the weight file bounds, before any work.
-  if (options.frames > pipeline.max_frames())
-    return bad_usage("--frames must be 1 … " + std::to_string(pipeline.max_frames()) + " for this model");
+  t2h::SequenceOptions sequence;
+  sequence.then = then;
+  sequence.overlap = static_cast<int64_t>(overlap);
+  if (options.frames > pipeline.max_frames()) {
+    if (!then.empty())
+      return bad_usage("--frames is each prompt's length with --then: 1 … " + std::to_string(pipeline.max_frames()) + " for this model");
+    sequence.total_frames = options.frames;  // overlapping windows
+  }
+  if (overlap_given && continue_file.empty() && then.empty() && !sequence.total_frames)
+    return bad_usage("--overlap applies to --continue PREV.json, --then or a --frames past the model's maximum");
+  if ((!then.empty() || sequence.total_frames) && overlap >= uint64_t(pipeline.max_frames()))
+    return bad_usage("--overlap must be 1 … " + std::to_string(pipeline.max_frames() - 1) + " for this model");
   if (options.steps > pipeline.schedule().steps())
     return bad_usage("--steps must be 2 … " + std::to_string(pipeline.schedule().steps()) + " for this model (its schedule's steps), got " +
                      std::to_string(options.steps));
@@ -450,7 +470,8 @@ int generate(int argc, char** argv) {
     return true;
   };
 
-  t2h::Result<t2h::Generation> g = model->generate(options);
+  sequence.options = options;
+  t2h::Result<t2h::Generation> g = then.empty() && !sequence.total_frames ? model->generate(options) : t2h::generate_sequence(pipeline, sequence);
   in_diffusion = 0;
   if (interrupted) {
     std::fprintf(stderr, "\ntext2hoi: interrupted: the generation stopped after %lld diffusion steps; nothing was written\n",
@@ -477,7 +498,9 @@ int generate(int argc, char** argv) {
   std::vector<t2h::detail::FileToWrite> files{{out, glb->data(), glb->size()}};
   std::string doc;
   if (!json.empty()) {
-    t2h::GenerationInfo info{text, options.seed, model->file().get_string("general.name").value()};
+    std::string prompts = text;
+    for (const std::string& next : then) prompts += " Then: " + next;
+    t2h::GenerationInfo info{prompts, options.seed, model->file().get_string("general.name").value()};
     doc = t2h::generation_json(pipeline, *g, info);
     files.push_back({json, doc.data(), doc.size()});
   }

@@ -12,7 +12,8 @@
 // vertex within 4 mm on some frame). Positions are metres in the model's frame; when the model's frame is
 // z-up (metadata text2hoi.dataset.up_axis = "z") they are turned to glTF's +Y up.
 // JSON: {"prompt", "seed", "model", "hand_type", "object_name", "frames", "fps", "timings_ms",
-// "precision" ("fp32" | "bf16", as the denoiser ran), "verb", "object": {"params": [frames][9|10] (final: held), "coarse" (the sampler's), "placement": {"scale", "rotation" [9, row-major],
+// "precision" ("fp32" | "bf16", as the denoiser ran), "verb", "segments" (a sequence's, sequence.hpp:
+// [{"prompt", "seed", "first_frame", "frames", "hand_type", "verb"}]; absent for one prompt), "object": {"params": [frames][9|10] (final: held), "coarse" (the sampler's), "placement": {"scale", "rotation" [9, row-major],
 // "translation" [3], "notice"}: the caller's mesh as placed = scale · R · v + t (identity
 // for a catalogue object)}, "notices": [sentences], "left"/"right": {"params" (final: settled),
 // "refined" (the refiner's), "coarse" (the sampler's), "holds" [frames] (1 where it grips the
@@ -285,6 +286,15 @@ inline std::string generation_json(const Pipeline& pipeline, const Generation& g
   j.key("total").value(g.timings.total).end_object();
   j.key("precision").value(g.precision == Precision::bf16 ? "bf16" : "fp32");
   j.key("verb").value(verb_name(g.verb));
+  if (!g.segments.empty()) {
+    j.key("segments").begin_array();
+    for (const Generation::Segment& seg : g.segments) {
+      j.begin_object().key("prompt").value(seg.text).key("seed").value(std::to_string(seg.seed));
+      j.key("first_frame").value(seg.first_frame).key("frames").value(seg.frames);
+      j.key("hand_type").value(hand_type_name(seg.hand_type)).key("verb").value(verb_name(seg.verb)).end_object();
+    }
+    j.end_array();
+  }
   j.key("object").begin_object().key("params");
   rows(g.object_params, g.object_params.cols());
   j.key("coarse");

@@ -155,11 +155,21 @@ struct Generation {
   Tensor object_coarse;           // [frames, 9 | 10] the sampler's object vectors
   Tensor object_points;           // [N, 3] the sampled points, object frame (metres)
   std::vector<int64_t> object_point_vertex;  // mesh vertex of each point, −1 = surface sample
+  std::vector<uint8_t> object_point_top;     // [N] 1 on an articulated object's top part; empty when not articulated
   Tensor contact_probability;     // [N]
   Tensor contact;                 // [N] 1 = contact, 0 = none (probability > threshold)
   Tensor contact_touch;           // [N] how near the final hands came to each point (touch.hpp): 1 touching … 0 none
   Tensor text_feature;            // [embed_dim] c_text
   Placement placement;            // what was applied to ObjectInput::mesh (identity for the catalogue's)
+  // A sequence of prompts (sequence.hpp): each one's part of the frames; empty for one generation.
+  struct Segment {
+    std::string text;
+    uint64_t seed = 0;
+    int64_t first_frame = 0, frames = 0;  // its frames in the sequence (the first `overlap` shared with the one before)
+    HandType hand_type = HandType::right;
+    Verb verb = Verb::none;
+  };
+  std::vector<Segment> segments;
   std::vector<std::string> notices;  // what the generation did that the caller did not ask for, one sentence each
   Precision precision = Precision::fp32;  // the denoiser's arithmetic as it ran
   struct Timings {                // milliseconds
@@ -174,6 +184,12 @@ class Pipeline {
   static Result<Pipeline> load(const WeightFile& file);
 
   Result<Generation> generate(const GenerateOptions& options) const;
+  // The hand type generate() uses for these options (options.hand, else the text's words,
+  // else the CLIP lookup), without generating.
+  Result<HandType> hand_type_for(const GenerateOptions& options) const;
+  // The length generate() gives these options without constraints (options.frames, else the
+  // length CVAE's for the text and seed), without generating.
+  Result<int64_t> length_for(const GenerateOptions& options) const;
   // Constraints that continue `previous` (a generation of this model): its last `overlap`
   // frames, hands and object, become the next generation's first (constraints.hpp).
   Result<MotionConstraints> continuation_of(const Generation& previous, int64_t overlap) const {
@@ -215,6 +231,11 @@ class Pipeline {
 
  private:
   Result<std::vector<float>> encode_text(const std::string& text, TokenizeReport* report) const;
+  Result<int64_t> predicted_length(const float* c_text, const Rng& rng) const;  // ≥ 1
+  HandType hand_type_of(const GenerateOptions& options, const float* c_text) const {
+    const std::optional<HandType> named = options.hand_from_words ? t2h::hand_type_of(options.text) : std::nullopt;
+    return options.hand ? *options.hand : named ? *named : hand_lookup_.choose(c_text);
+  }
   Status hold_and_settle(Generation& g, const TriangleMesh& mesh, const uint8_t* vertex_top, const std::vector<uint8_t>& point_top,
                          const Rng& rng, const MotionConstraints& constraints) const;
   static Result<CatalogueObject> read_catalogue_object(const WeightFile& file, const std::string& name);
@@ -395,6 +416,28 @@ inline Result<std::vector<float>> Pipeline::encode_text(const std::string& text,
   return clip_.encode(*ids);
 }
 
+inline Result<HandType> Pipeline::hand_type_for(const GenerateOptions& options) const {
+  if (options.hand) return *options.hand;
+  Result<std::vector<float>> text = encode_text(options.text, nullptr);
+  if (!text) return text.status();
+  return hand_type_of(options, text->data());
+}
+
+inline Result<int64_t> Pipeline::predicted_length(const float* c_text, const Rng& rng) const {
+  std::vector<float> z(static_cast<size_t>(length_.latent_dim()));
+  length_.draw_latent(rng, z.data());
+  Result<int64_t> frames = length_.frames(c_text, z.data());
+  if (!frames) return frames.status();
+  return std::max<int64_t>(*frames, 1);
+}
+
+inline Result<int64_t> Pipeline::length_for(const GenerateOptions& options) const {
+  if (options.frames > 0) return options.frames;
+  Result<std::vector<float>> text = encode_text(options.text, nullptr);
+  if (!text) return text.status();
+  return predicted_length(text->data(), Rng(options.seed));
+}
+
 inline Result<Generation> Pipeline::generate(const GenerateOptions& options) const {
   using clock = std::chrono::steady_clock;
   const auto start = clock::now();
@@ -426,8 +469,7 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   const auto text_size = static_cast<int64_t>(text->size());
   g.text_feature = Tensor(Shape{text_size}, text->data());
   const float* c_text = g.text_feature.data();
-  const std::optional<HandType> named = options.hand_from_words ? hand_type_of(options.text) : std::nullopt;
-  g.hand_type = options.hand ? *options.hand : named ? *named : hand_lookup_.choose(c_text);
+  g.hand_type = hand_type_of(options, c_text);
   g.object_name = options.object.name;
   if (g.object_name.empty() && !options.object.mesh) {
     if (!object_lookup_) return Status(StatusCode::invalid_argument, "the weight file has no object catalogue: pass the object's mesh");
@@ -436,11 +478,9 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   if (options.frames > 0) {
     g.frames = options.frames;
   } else {
-    std::vector<float> z(static_cast<size_t>(length_.latent_dim()));
-    length_.draw_latent(rng, z.data());
-    Result<int64_t> frames = length_.frames(c_text, z.data());
+    Result<int64_t> frames = predicted_length(c_text, rng);
     if (!frames) return frames.status();
-    g.frames = std::max<int64_t>(*frames, 1);
+    g.frames = *frames;
     const int64_t last = options.constraints.last_frame();
     if (last >= g.frames && last < sizes.max_frames) {
       g.notices.push_back("the length model gave " + std::to_string(g.frames) + " frames; the constraints name frame " + std::to_string(last) +
@@ -491,7 +531,8 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   condition.insert(condition.end(), normalized->centroid.begin(), normalized->centroid.end());
   g.object_points = std::move(sampled->points);
   g.object_point_vertex = std::move(sampled->vertex);
-  const std::vector<uint8_t> point_top = std::move(sampled->top);
+  g.object_point_top = std::move(sampled->top);
+  const std::vector<uint8_t>& point_top = g.object_point_top;
   g.timings.object = detail::elapsed_ms(t0);
 
   // Diffusion.

@@ -6,6 +6,7 @@
 #include <doctest/doctest.h>
 
 #include <text2hoi/pipeline.hpp>
+#include <text2hoi/sequence.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -223,4 +224,90 @@ TEST_CASE("imputation_of: a lid angle on a rigid model's object is refused; valu
   c.object[0].angle = 0.5f;
   CHECK(t2h::imputation_of(c, z, rigid, 10, false, true).status().message().find("gives a lid angle, but the model's objects are rigid") !=
         std::string::npos);
+}
+
+namespace {
+
+// The largest frame-to-frame move of the translation of `rows` [frames, width] over frames [a, b).
+double largest_step(const t2h::Tensor& rows, int64_t a, int64_t b) {
+  double worst = 0;
+  for (int64_t f = std::max<int64_t>(a, 1); f < b; ++f) worst = std::max(worst, max_diff(rows.row(f), rows.row(f - 1), 3));
+  return worst;
+}
+
+}  // namespace
+
+TEST_CASE("a sequence of prompts: one motion through every seam, its segments recorded") {
+  t2h::SequenceOptions s;
+  s.options = quick("Pick up the mug with your right hand.", 7);
+  s.options.frames = 45;
+  s.then = {"Shake the mug.", "Put the mug down."};
+  s.overlap = 8;
+  int64_t calls = 0, last_total = 0;
+  s.options.progress = [&](int64_t done, int64_t total) {
+    CHECK(done == ++calls);
+    last_total = total;
+    return true;
+  };
+  t2h::Result<t2h::Generation> g = t2h::generate_sequence(model().pipeline(), s);
+  REQUIRE_MESSAGE(g, g.status().message());
+  CHECK(calls == 3 * 20);
+  CHECK(last_total == 3 * 20);
+  CHECK(g->frames == 45 + 2 * (45 - 8));
+  REQUIRE(g->segments.size() == 3);
+  CHECK(g->segments[1].first_frame == 37);
+  CHECK(g->segments[2].first_frame == 74);
+  CHECK(g->segments[1].seed == 8);
+  CHECK(g->segments[1].verb == t2h::Verb::shake);
+  CHECK(g->hand_type == t2h::HandType::right);  // the later prompts name no hands: the first's
+  CHECK(g->right.params.rows() == g->frames);
+  CHECK(g->right.vertices.shape()[0] == g->frames);
+  CHECK(g->object_params.rows() == g->frames);
+  for (float v : g->right.vertices.values()) REQUIRE(std::isfinite(v));
+  // No jump at a seam larger than the largest step inside the segments.
+  const int64_t seams[2] = {g->segments[1].first_frame + 8, g->segments[2].first_frame + 8};
+  double inside = 0;
+  for (int64_t i = 0; i < 3; ++i) {
+    const t2h::Generation::Segment& seg = g->segments[size_t(i)];
+    inside = std::max(inside, largest_step(g->object_params, seg.first_frame + 1, seg.first_frame + seg.frames));
+  }
+  for (int64_t seam : seams) CHECK(largest_step(g->object_params, seam - 1, seam + 1) <= inside + 1e-6);
+  // The same sequence again: the same bits.
+  s.options.progress = nullptr;
+  t2h::Result<t2h::Generation> again = t2h::generate_sequence(model().pipeline(), s);
+  REQUIRE(again);
+  CHECK(std::equal(g->right.params.data(), g->right.params.data() + g->right.params.numel(), again->right.params.data()));
+}
+
+TEST_CASE("a motion longer than the model's frames: overlapping windows of one prompt") {
+  t2h::SequenceOptions s;
+  s.options = quick("Shake the bottle with your left hand.", 2);
+  s.options.object.name = "bottle";
+  s.options.frames = 0;
+  s.total_frames = 400;
+  t2h::Result<t2h::Generation> g = t2h::generate_sequence(model().pipeline(), s);
+  REQUIRE_MESSAGE(g, g.status().message());
+  CHECK(g->frames == 400);
+  REQUIRE(g->segments.size() == 3);  // 150, then 140 and 110 new frames
+  CHECK(g->segments[0].frames == 150);
+  CHECK(g->segments[1].first_frame == 140);
+  CHECK(g->segments[2].frames == 120);
+  CHECK(g->left.present);
+  CHECK(!g->right.present);
+  CHECK(g->object_name == "bottle");
+
+  t2h::SequenceOptions bad = s;
+  bad.then = {"Put it down."};
+  CHECK(t2h::generate_sequence(model().pipeline(), bad).status().message().find("a total length is for one prompt") != std::string::npos);
+  bad = s;
+  bad.overlap = 150;
+  CHECK(t2h::generate_sequence(model().pipeline(), bad).status().message().find("overlap of 150 frames; 1 … 149") != std::string::npos);
+  bad = s;
+  bad.total_frames = 0;
+  bad.options.frames = 8;
+  bad.then = {"Put it down."};
+  CHECK(t2h::generate_sequence(model().pipeline(), bad).status().message().find("no more than the overlap") != std::string::npos);
+  bad.options.frames = 30;
+  bad.then = {"   "};
+  CHECK(t2h::generate_sequence(model().pipeline(), bad).status().message().find("prompt 2 is empty") != std::string::npos);
 }
