@@ -458,7 +458,7 @@ if(T2H_BUILD_EXAMPLES)
   endforeach()
 
   # Constrained generation (issue #34; tests/cli_constraints.py says what each does).
-  foreach(case object_path continue refused)
+  foreach(case object_path continue refused then long)
     add_test(NAME cli_constraints_${case} COMMAND ${PY} ${CMAKE_CURRENT_SOURCE_DIR}/cli_constraints.py $<TARGET_FILE:text2hoi_cli>
       ${T2H_FIXTURES}/cli_constraints ${case})
     set_tests_properties(cli_constraints_${case} PROPERTIES PASS_REGULAR_EXPRESSION " passed, 0 failed" TIMEOUT 300)

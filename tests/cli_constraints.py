@@ -11,6 +11,10 @@ On the embedded default model, 20 DDIM steps. Cases:
                carried over; a third continues the second
   refused      bad path files and continuation files, bad option pairs: a message naming
                what is wrong, exit status 1 or 2, no output file, no diffusion step run
+  then         three prompts (--then) in one sequence: its segments, verbs and seeds in the
+               JSON, no jump at the seams
+  long         320 frames of one prompt (past the model's 150): windows of 150 overlapping
+               by 10
 """
 
 import json
@@ -175,7 +179,47 @@ def refused(cli, work, check):
               f"{what}: exit {code}, {err.strip().splitlines()[0] if err.strip() else '(no message)'}")
 
 
-CASES = {"object_path": object_path, "continue": continue_, "refused": refused}
+def then(cli, work, check):
+    out = os.path.join(work, "three.json")
+    code, err = run(cli, "Pick up the can with your right hand.", "--then", "Shake the can.", "--then", "Put the can down.", "--object", "can",
+                    "--frames", "40", "--overlap", "6", *QUICK, "--out", os.path.join(work, "three.glb"), "--json", out, "--quiet")
+    if not check(code == 0, f"three prompts in one sequence{said(code, err)}"):
+        return
+    doc = json.load(open(out))
+    segments = doc.get("segments", [])
+    check(doc["frames"] == 40 + 2 * 34 and [s["first_frame"] for s in segments] == [0, 34, 68],
+          f"one motion of 108 frames, the segments at 0, 34 and 68 ({doc['frames']}, {[s['first_frame'] for s in segments]})")
+    check([s["verb"] for s in segments] == ["pick_up", "shake", "put_down"] and [s["seed"] for s in segments] == ["0", "1", "2"],
+          f"each segment's verb and seed ({[(s['verb'], s['seed']) for s in segments]})")
+    check(doc["prompt"] == "Pick up the can with your right hand. Then: Shake the can. Then: Put the can down.", f"the prompts ({doc['prompt']})")
+    params = doc["object"]["params"]
+    steps = [worst(params[f][:3], params[f - 1][:3]) for f in range(1, len(params))]
+    seam_frames = (40, 74)  # the first new frame of segments 2 and 3
+    seams = [steps[f - 1] for f in seam_frames]
+    inside = [v for i, v in enumerate(steps) if all(abs(i + 1 - f) > 5 for f in seam_frames)]
+    check(max(seams) <= max(inside), f"no jump at the seams ({max(seams):.4f} m; largest step inside the segments {max(inside):.4f} m)")
+    code, err = run(cli, "Pick up the can.", "--then", "", "--out", os.path.join(work, "empty.glb"))
+    check(code == 2 and "--then needs a TEXT" in err, f"an empty --then is refused (exit {code})")
+    code, err = run(cli, "Pick up the can.", "--then", "Drop it.", "--frames", "200", "--out", os.path.join(work, "long.glb"))
+    check(code == 2 and "--frames is each prompt's length with --then" in err, f"--then with --frames past the maximum is refused (exit {code})")
+
+
+def long(cli, work, check):
+    out = os.path.join(work, "long.json")
+    code, err = run(cli, "Shake the bottle.", "--object", "bottle", "--frames", "320", *QUICK, "--out", os.path.join(work, "long.glb"),
+                    "--json", out, "--quiet")
+    if not check(code == 0, f"320 frames of one prompt{said(code, err)}"):
+        return
+    doc = json.load(open(out))
+    check(doc["frames"] == 320 and [s["first_frame"] for s in doc["segments"]] == [0, 140, 280],
+          f"windows at 0, 140 and 280 ({[s['first_frame'] for s in doc['segments']]})")
+    glb = os.path.getsize(os.path.join(work, "long.glb"))
+    check(glb > 0, f"one GLB ({glb} bytes)")
+    code, err = run(cli, "Shake the bottle.", "--frames", "320", "--overlap", "150", "--out", os.path.join(work, "bad.glb"))
+    check(code == 2 and "--overlap must be 1 … 149" in err, f"an overlap of a whole window is refused (exit {code})")
+
+
+CASES = {"object_path": object_path, "continue": continue_, "refused": refused, "then": then, "long": long}
 
 
 def main(cli, work, case):
