@@ -257,8 +257,8 @@ int generate(int argc, char** argv) {
       if (arg == "--seed" && !parse_u64(v, options.seed)) return bad_usage(std::string("--seed must be a whole number 0 … 2^64-1, got '") + v + "'");
       if (arg == "--frames") {
         uint64_t frames = 0;
-        if (!parse_u64(v, frames) || frames < 1 || frames > 100000)
-          return bad_usage(std::string("--frames must be a positive whole number, got '") + v + "'");
+        if (!parse_u64(v, frames) || frames < 1 || frames > uint64_t(t2h::max_total_frames))
+          return bad_usage("--frames must be a whole number 1 … " + std::to_string(t2h::max_total_frames) + ", got '" + v + "'");
         options.frames = static_cast<int64_t>(frames);
       }
       if (arg == "--steps") {
@@ -374,14 +374,12 @@ int generate(int argc, char** argv) {
   t2h::SequenceOptions sequence;
   sequence.then = then;
   sequence.overlap = static_cast<int64_t>(overlap);
-  if (options.frames > pipeline.max_frames()) {
-    if (!then.empty())
-      return bad_usage("--frames is each prompt's length with --then: 1 … " + std::to_string(pipeline.max_frames()) + " for this model");
-    sequence.total_frames = options.frames;  // overlapping windows
-  }
-  if (overlap_given && continue_file.empty() && then.empty() && !sequence.total_frames)
+  const bool windows = options.frames > pipeline.max_frames();  // a long motion: overlapping windows
+  if (windows && !then.empty())
+    return bad_usage("--frames is each prompt's length with --then: 1 … " + std::to_string(pipeline.max_frames()) + " for this model");
+  if (overlap_given && continue_file.empty() && then.empty() && !windows)
     return bad_usage("--overlap applies to --continue PREV.json, --then or a --frames past the model's maximum");
-  if ((!then.empty() || sequence.total_frames) && overlap >= uint64_t(pipeline.max_frames()))
+  if ((!then.empty() || windows) && overlap >= uint64_t(pipeline.max_frames()))
     return bad_usage("--overlap must be 1 … " + std::to_string(pipeline.max_frames() - 1) + " for this model");
   if (options.steps > pipeline.schedule().steps())
     return bad_usage("--steps must be 2 … " + std::to_string(pipeline.schedule().steps()) + " for this model (its schedule's steps), got " +
@@ -403,34 +401,15 @@ int generate(int argc, char** argv) {
   }
 
   // Constraints: the path file's, then a continuation's first frames (checked against the
-  // model now; their frames once the length is known, before the diffusion).
-  const int64_t hand_features = pipeline.denoiser().sizes().hand_features;
-  if (!path_file.empty()) {
-    t2h::Result<t2h::detail::Bytes> bytes = t2h::detail::read_file_bytes(path_file);
-    if (!bytes) return fail("--object-path: " + bytes.status().message());
-    t2h::Result<t2h::MotionConstraints> c = t2h::parse_constraints(std::string(reinterpret_cast<const char*>(bytes->data), bytes->size));
-    if (!c) return fail(path_file + ": " + c.status().message());
-    options.constraints = std::move(*c);
+  // model by the generation, before the diffusion).
+  for (const auto& [file, doc, source] : {std::tuple{&path_file, &sequence.constraints_json, &sequence.constraints_source},
+                                          std::tuple{&continue_file, &sequence.continue_json, &sequence.continue_source}}) {
+    if (file->empty()) continue;
+    t2h::Result<t2h::detail::Bytes> bytes = t2h::detail::read_file_bytes(*file);
+    if (!bytes) return fail((file == &path_file ? "--object-path: " : "--continue: ") + bytes.status().message());
+    doc->assign(reinterpret_cast<const char*>(bytes->data), bytes->size);
+    *source = *file;
   }
-  if (!continue_file.empty()) {
-    t2h::Result<t2h::detail::Bytes> bytes = t2h::detail::read_file_bytes(continue_file);
-    if (!bytes) return fail("--continue: " + bytes.status().message());
-    t2h::Result<t2h::JsonContinuation> previous = t2h::continuation_from_json(
-        std::string(reinterpret_cast<const char*>(bytes->data), bytes->size), pipeline.object_convention(), hand_features, int64_t(overlap));
-    if (!previous) return fail(continue_file + ": " + previous.status().message());
-    t2h::MotionConstraints& c = options.constraints;
-    c.object.insert(c.object.end(), previous->constraints.object.begin(), previous->constraints.object.end());
-    c.hands.insert(c.hands.end(), previous->constraints.hands.begin(), previous->constraints.hands.end());
-    if (!options.hand)
-      options.hand = previous->hands[0] && previous->hands[1] ? t2h::HandType::both : previous->hands[0] ? t2h::HandType::left : t2h::HandType::right;
-    if (object.empty()) {
-      if (previous->object_name.empty() || std::find(names.begin(), names.end(), previous->object_name) == names.end())
-        return bad_usage("--continue: " + continue_file + " was made with a mesh of your own: pass it again with --object");
-      options.object.name = previous->object_name;
-    }
-  }
-  if (resample) options.constraints.passes = static_cast<int>(resample);
-
   // The outputs can be written: checked now, not after the generation.
   handle_signals();
   for (const std::string* path : {&out, &json}) {
@@ -471,7 +450,14 @@ int generate(int argc, char** argv) {
   };
 
   sequence.options = options;
-  t2h::Result<t2h::Generation> g = then.empty() && !sequence.total_frames ? model->generate(options) : t2h::generate_sequence(pipeline, sequence);
+  if (resample) {  // the file's constraints with this many passes
+    t2h::Result<t2h::MotionConstraints> c = t2h::parse_constraints(sequence.constraints_json.empty() ? "{}" : sequence.constraints_json, path_file);
+    if (!c) return fail(c.status().message());
+    c->passes = static_cast<int>(resample);
+    sequence.options.constraints = std::move(*c);
+    sequence.constraints_json.clear();
+  }
+  t2h::Result<t2h::Generation> g = t2h::generate_sequence(pipeline, sequence);
   in_diffusion = 0;
   if (interrupted) {
     std::fprintf(stderr, "\ntext2hoi: interrupted: the generation stopped after %lld diffusion steps; nothing was written\n",

@@ -168,8 +168,8 @@ def refused(cli, work, check):
         ("an overlap longer than the earlier motion", ["--continue", prev, "--overlap", "41"], 1, "overlap", "1 … 40 are allowed"),
         ("--overlap without --continue", ["--overlap", "5"], 2, "lonely", "--overlap applies to --continue"),
         ("--resample 0", ["--object-path", prev, "--resample", "0"], 2, "zero", "--resample must be a whole number 1 … 32"),
-        ("a continuation of a mesh of one's own without --object", ["Shake it.", "--continue", mesh_prev], 2, "mesh",
-         "pass it again with --object"),
+        ("a continuation of a mesh of one's own without --object", ["Shake it.", "--continue", mesh_prev], 1, "mesh",
+         "pass the same mesh again"),
     ]
     for what, args, status, name, words in cases:
         out = os.path.join(work, f"{name}.glb")

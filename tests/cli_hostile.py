@@ -90,7 +90,7 @@ def outputs_first(cli, work, check):
     os.mkdir(os.path.join(work, "folder.glb"))
     long_run = ["--steps", "1000", "--frames", "150", "--quiet", "--force"]
     # As soon as a bad option the weight file bounds (the weight file read, nothing else done).
-    _, _, baseline = run(cli, PROMPT, *long_run, "--frames", "151", "--out", os.path.join(work, "o.glb"))
+    _, _, baseline = run(cli, PROMPT, *long_run, "--steps", "1001", "--out", os.path.join(work, "o.glb"))
     for args, words in ((["--out", os.path.join(work, "missing", "o.glb")], "its folder '" + os.path.join(work, "missing") + "' does not exist"),
                         (["--out", os.path.join(work, "folder.glb")], "folder.glb': it is a folder"),
                         (["--out", os.path.join(read_only, "o.glb")], "cannot create a file in its folder"),

@@ -73,8 +73,20 @@ export interface GenerateOptions {
   precision?: 'fp32' | 'bf16';
   /** Overrides the hand type predicted from the text. */
   hand?: HandType;
-  /** 0 (default) = predicted from the text; else 1 … info.maxFrames. */
+  /** 0 (default) = predicted from the text; else 1 … info.maxFrames, or up to 100000 in windows
+   *  of info.maxFrames overlapping by `overlap` (one prompt); with `then`, each prompt's. */
   frames?: number;
+  /** What the motion must do (docs/constraints.md): object keyframes or a whole path, hand
+   *  frames. The object is at each keyframe exactly; the rest is generated around them. */
+  constraints?: Constraints | string;
+  /** An earlier generation (or its exportJSON() text) to continue: its last `overlap` frames
+   *  are this one's first; its hands and catalogue object unless hand / object say else. */
+  continueFrom?: Generation | string;
+  /** Prompts after `text`: one sequence, each continuing the one before, one object. */
+  then?: string[];
+  /** Frames shared with continueFrom, between the prompts of `then`, or between the windows
+   *  of a long `frames` (default 10). */
+  overlap?: number;
   /** Run the hand refiner (default true). */
   refine?: boolean;
   /** The hand type by CLIP similarity alone, as the release (default false: the hands the text names, else that). */
@@ -85,6 +97,45 @@ export interface GenerateOptions {
   threads?: number;
   /** After every diffusion step; return false to cancel (a Text2HOIError with code 'cancelled'). */
   onProgress?: (done: number, total: number) => boolean | void;
+}
+
+/** An object keyframe: its origin's position (metres, the model's frame), optionally its
+ *  rotation (object frame → world, 3 rows of 3 or 9 numbers row by row) and lid angle. */
+export interface ObjectKeyframe {
+  frame: number;
+  position: [number, number, number];
+  rotation?: number[][] | number[];
+  angle?: number;
+}
+
+/** A hand keyframe: params (3, 9 or all 99 numbers of the hand vector), or its translation
+ *  and optionally its global orientation (a 3×3 matrix). */
+export interface HandKeyframe {
+  frame: number;
+  params?: number[];
+  translation?: [number, number, number];
+  orientation?: number[][] | number[];
+}
+
+export interface Constraints {
+  object?: ObjectKeyframe[];
+  left?: HandKeyframe[];
+  right?: HandKeyframe[];
+  /** Resampling passes per diffusion step, 1 (default) … 32: that many times the diffusion's time. */
+  passes?: number;
+  /** Frames over which the motion meets the given values (default 8). */
+  border_frames?: number;
+}
+
+/** One prompt's part of a sequence (options.then, or a long `frames`). */
+export interface Segment {
+  prompt: string;
+  seed: string;
+  /** Its first frame in the sequence (the first `overlap` shared with the one before). */
+  firstFrame: number;
+  frames: number;
+  handType: HandType;
+  verb: string;
 }
 
 export interface HandResult {
@@ -131,6 +182,8 @@ export class Generation {
   readonly contact: { probability: Float32Array; contact: Float32Array; touch: Float32Array };
   /** CLIP's text feature. */
   readonly textFeature: Float32Array;
+  /** A sequence's segments (options.then or a long `frames`); [] for one generation. */
+  readonly segments: Segment[];
   /** Milliseconds per stage. */
   readonly timings: Timings;
   /** The animated GLB (hands, object, contact heat colours), glTF's +Y up. */

@@ -232,7 +232,25 @@ function nativeRun(o, progress, maxThreads) {
     throw new Text2HOIError('invalid argument', `options.precision must be 'fp32' or 'bf16', got ${typeof precision === 'string' ? `'${precision}'` : describe(precision)}`);
   const hand = o.hand ?? '';
   if (hand !== '' && !HANDS.includes(hand)) throw new Text2HOIError('invalid argument', `options.hand must be 'left', 'right' or 'both', got '${hand}'`);
+  // Constrained and composed generation: JSON text for the binding (constraints.hpp, sequence.hpp).
+  const constraints = o.constraints ?? '';
+  check(typeof constraints === 'string' || (constraints !== null && typeof constraints === 'object'),
+    `options.constraints must be {object?, left?, right?, passes?, border_frames?} or its JSON text, got ${describe(o.constraints)}`);
+  const continueFrom = o.continueFrom ?? '';
+  check(typeof continueFrom === 'string' || continueFrom instanceof Generation,
+    `options.continueFrom must be a Generation or its exportJSON() text, got ${describe(o.continueFrom)}`);
+  const then = o.then ?? [];
+  check(Array.isArray(then) && then.every((t) => typeof t === 'string'), `options.then must be an array of prompts (strings), got ${describe(o.then)}`);
+  for (const [i, t] of then.entries()) {
+    const lone = t.search(LONE_SURROGATE);
+    if (lone >= 0) throw new Text2HOIError('invalid argument', `options.then[${i}] is not well-formed Unicode: a lone surrogate at index ${lone}`);
+  }
+  check(o.overlap === undefined || (Number.isSafeInteger(o.overlap) && o.overlap >= 1), `options.overlap must be a positive integer (frames), got ${String(o.overlap)}`);
   return {
+    constraints: typeof constraints === 'string' ? constraints : JSON.stringify(constraints),
+    continueFrom: typeof continueFrom === 'string' ? continueFrom : continueFrom.exportJSON(),
+    then,
+    overlap: o.overlap ?? 0,
     seed: String(seed),
     frames: o.frames ?? 0,
     hand,

@@ -9,7 +9,8 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 
 const $ = (id) => document.getElementById(id);
 const ui = {
-  prompt: $('prompt'), examples: $('examples'), object: $('object'), meshFile: $('mesh-file'), meshInfo: $('mesh-info'),
+  prompt: $('prompt'), then: $('then'), examples: $('examples'), object: $('object'), meshFile: $('mesh-file'), meshInfo: $('mesh-info'),
+  pathFile: $('path-file'), pathClear: $('path-clear'), pathInfo: $('path-info'),
   meshUp: $('mesh-up'), meshUnits: $('mesh-units'), seed: $('seed'), steps: $('steps'), hand: $('hand'), sampler: $('sampler'), generate: $('generate'),
   cancel: $('cancel'), nextSeed: $('next-seed'), progress: $('progress'), status: $('status'), downloadGlb: $('download-glb'), downloadJson: $('download-json'),
   summary: $('summary'), notices: $('notices'), threads: $('threads'), canvas: $('canvas'), play: $('play'), scrubber: $('scrubber'), frame: $('frame'), speed: $('speed'),
@@ -271,6 +272,7 @@ const replies = {
     for (const name of info.objects) ui.object.add(new Option(name, name));
     if (mesh) showUploadInPicker(); // a restarted worker (Cancel without isolation) keeps the upload
     zUp = info.upAxis === 'z';
+    showKeyframes(); // a path chosen before the model said its axes
     ui.steps.max = String(info.diffusionSteps);
     ui.progress.value = 0;
     ready = true;
@@ -290,7 +292,8 @@ const replies = {
     const t = summary.timings;
     ui.summary.textContent = `Seed ${summary.seed}: ${summary.handType} hand${summary.handType === 'both' ? 's' : ''}, ${summary.objectName || 'your mesh'}, ` +
       `${summary.frames} frames (${(summary.frames / summary.fps).toFixed(1)} s), ${summary.touched} object points touched; ` +
-      `${(t.total / 1000).toFixed(1)} s (diffusion ${(t.diffusion / 1000).toFixed(1)} s).`;
+      `${(t.total / 1000).toFixed(1)} s (diffusion ${(t.diffusion / 1000).toFixed(1)} s)` +
+      (summary.segments.length ? `; ${summary.segments.length} steps from frames ${summary.segments.map((g) => g.firstFrame).join(', ')}.` : '.');
     // What the generation did unasked: words past the model's context, a text of no known
     // word, the mesh's placement.
     ui.notices.replaceChildren(...summary.notices.map((n) => Object.assign(document.createElement('li'), { textContent: n })));
@@ -402,12 +405,62 @@ ui.object.onchange = () => {
 };
 ui.meshUp.onchange = ui.meshUnits.onchange = () => place();
 
+// --- an object path (docs/constraints.md): its keyframes go to the generation as JSON text
+// (the library checks them against the model) and are shown in the scene as markers.
+
+let objectPath = null; // {name, text, keyframes: [{frame, position}]} or null
+const keyframeMarkers = new THREE.Group();
+scene.add(keyframeMarkers);
+
+ui.pathFile.onchange = async () => {
+  const file = ui.pathFile.files[0];
+  ui.pathFile.value = '';
+  if (!file) return;
+  try {
+    const text = await file.text();
+    const doc = JSON.parse(text);
+    const keyframes = Array.isArray(doc?.object) ? doc.object.filter((k) => Number.isInteger(k?.frame) && Array.isArray(k.position)) : [];
+    const hands = ['left', 'right'].reduce((n, side) => n + (Array.isArray(doc?.[side]) ? doc[side].length : 0), 0);
+    if (!keyframes.length && !hands) throw new Error('it has no "object" keyframes (and no hand keyframes)');
+    objectPath = { name: file.name, text, keyframes };
+    ui.pathInfo.textContent = `${file.name}: ${keyframes.length} object keyframe${keyframes.length === 1 ? '' : 's'}` +
+      `${hands ? `, ${hands} hand keyframe${hands === 1 ? '' : 's'}` : ''}, used by Generate (frames ${keyframes.map((k) => k.frame).join(', ')}).`;
+    ui.pathClear.hidden = false;
+    showKeyframes();
+  } catch (e) {
+    status(`${file.name} was not used as a path (${e.message}).${objectPath ? ` Generate uses your earlier path ${objectPath.name}.` : ''}`, true);
+  }
+};
+ui.pathClear.onclick = () => {
+  objectPath = null;
+  ui.pathInfo.textContent = '';
+  ui.pathClear.hidden = true;
+  showKeyframes();
+};
+
+// A small sphere at each keyframe's position (the object's origin), in three.js's axes.
+function showKeyframes() {
+  for (const o of keyframeMarkers.children) o.geometry.dispose();
+  keyframeMarkers.clear();
+  for (const k of objectPath?.keyframes ?? []) {
+    const [x, y, z] = k.position.map(Number);
+    const marker = new THREE.Mesh(new THREE.SphereGeometry(0.008, 16, 12), new THREE.MeshStandardMaterial({ color: 0xf2a20c, emissive: 0x4a3000 }));
+    marker.position.set(x, zUp ? z : y, zUp ? -y : z);
+    marker.name = `keyframe_${k.frame}`;
+    keyframeMarkers.add(marker);
+  }
+  requestRender();
+}
+
 function generate() {
   const seed = Number(ui.seed.value), steps = Number(ui.steps.value);
   if (!Number.isSafeInteger(seed) || seed < 0) return status('The seed must be a whole number, 0 or more.', true);
   if (!Number.isInteger(steps)) return status('The number of steps must be a whole number.', true);
   if (!ui.prompt.value.trim()) return status('The prompt is empty: say what the hands do, e.g. “Pick up the mug with your right hand.”', true);
   const options = { text: ui.prompt.value, seed, steps, sampler: ui.sampler.value };
+  const then = ui.then.value.split('\n').map((line) => line.trim()).filter(Boolean);
+  if (then.length) options.then = then;
+  if (objectPath) options.constraints = objectPath.text;
   if (ui.hand.value) options.hand = ui.hand.value;
   if (mesh) options.object = { vertices: mesh.vertices, triangles: mesh.triangles, format: mesh.format, ...placementOptions() };
   else if (ui.object.value && ui.object.value !== UPLOADED) options.object = ui.object.value;
@@ -450,12 +503,21 @@ window.text2hoiPage = {
   get loadTimings() { return lastLoad; },
   // Whether the last generation is in view (it is hidden while an upload is previewed).
   get generationVisible() { return Boolean(player.root?.visible); },
+  // The object path's markers: [{name, position (three.js axes)}].
+  keyframes() { return keyframeMarkers.children.map((o) => ({ name: o.name, position: o.position.toArray() })); },
   // The preview's meshes and their bounds (three.js axes, metres).
   preview() {
     return preview.children.map((o) => {
       const box = new THREE.Box3().setFromObject(o);
       return { name: o.name, min: box.min.toArray(), max: box.max.toArray() };
     });
+  },
+  // Where the object's origin is on `frame` (three.js axes): its node's, or its bottom part's.
+  objectOrigin(frame) {
+    showFrame(frame);
+    player.root.updateMatrixWorld(true);
+    const node = player.root.getObjectByName('object') || player.root.getObjectByName('object_bottom');
+    return node.getWorldPosition(new THREE.Vector3()).toArray();
   },
   sample(frame) {
     showFrame(frame);

@@ -82,9 +82,10 @@ const handlers = {
     const timings = { ...generation.timings, export: performance.now() - exportStarted };
     // notices: one sentence each of what the generation did unasked (the words cut at the
     // model's context, a text without a known word, the mesh's placement).
-    const { handType, objectName, frames, fps, notices } = generation;
+    const { handType, objectName, frames, fps, notices, segments } = generation;
     const touched = generation.contact.touch.filter((t) => t >= 0.5).length; // a hand within 1.2 cm
-    postMessage({ type: 'result', glb, summary: { seed: options.seed ?? 0, handType, objectName, frames, fps, timings, touched, notices } }, [glb.buffer]);
+    postMessage({ type: 'result', glb, summary: { seed: options.seed ?? 0, handType, objectName, frames, fps, timings, touched, notices, segments } },
+      [glb.buffer]);
   },
 
   json() {

@@ -147,7 +147,8 @@ typedef struct t2h_generate_options {
   size_t object_triangle_count;
   const uint8_t* object_vertex_top;  // articulated models: [vertex_count], nonzero on the top part
   uint64_t seed;                     // same seed, same result on every platform
-  int64_t frames;                    // 0 = predicted from the text; else 1 … max_frames
+  int64_t frames;                    // 0 = predicted from the text; else 1 … max_frames, or
+                                     //   up to 100000 in overlapping windows (sequence.hpp)
   t2h_hand_type hand;                // T2H_HAND_AUTO = predicted from the text
   int64_t steps;                     // diffusion steps: 0 = the whole schedule (the release's 1000);
                                      //   2 … T run the respaced process (sampler.hpp)
@@ -171,6 +172,18 @@ typedef struct t2h_generate_options {
   int hand_by_clip;                  // nonzero: the hand type by CLIP similarity alone (the
                                      //   release's), not the hands the text names first
   t2h_precision precision;           // T2H_PRECISION_FP32 (0) or T2H_PRECISION_BF16
+  // Constrained and composed generation (include/text2hoi/constraints.hpp, sequence.hpp;
+  // all zero = none):
+  const char* constraints_json;      // what the motion must do, as JSON (docs/constraints.md):
+                                     //   object keyframes or a whole path, hand frames
+  const char* continue_json;         // an earlier generation's t2h_generation_json text: this
+                                     //   one starts where it ended (its hands and object
+                                     //   unless hand / object_* say else)
+  const char* const* then;           // [then_count] prompts after `text`: one sequence, each
+  size_t then_count;                 //   continuing the one before; `frames` is each one's
+  int64_t overlap;                   // frames shared with continue_json, between the prompts,
+                                     //   or between the windows of a `frames` past the
+                                     //   model's maximum (one prompt); 0 = 10
 } t2h_generate_options;
 
 // Runs the whole generation. The caller's arrays are copied: they may go once it returns.
@@ -277,6 +290,7 @@ t2h_status_code t2h_generation_json(const t2h_generation* generation, char* out,
 
 #include "export.hpp"
 #include "pipeline.hpp"
+#include "sequence.hpp"
 
 struct t2h_model {
   t2h::Model model;
@@ -352,7 +366,7 @@ long long c_enum_value(const E& field) {
   return static_cast<long long>(v);
 }
 
-inline CStatus c_null(const char* function, const char* argument) {
+inline CStatus c_null(const char* function, const std::string& argument) {
   return CStatus(T2H_INVALID_ARGUMENT, std::string(function) + ": " + argument + " is NULL");
 }
 
@@ -389,8 +403,18 @@ inline CStatus c_hand_type(const t2h_hand_type& field, std::optional<HandType>& 
 }
 
 // The C++ options of `c`; the object's arrays are copied into `g`, which keeps them.
-inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation& g, GenerateOptions& o) {
+inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation& g, SequenceOptions& sequence) {
+  GenerateOptions& o = sequence.options;
   if (!c.text) return c_null("t2h_generate", "options->text");
+  if (c.then_count && !c.then) return c_null("t2h_generate", "options->then (then_count is " + std::to_string(c.then_count) + ")");
+  for (size_t i = 0; i < c.then_count; ++i) {
+    if (!c.then[i]) return c_null("t2h_generate", "options->then[" + std::to_string(i) + "]");
+    sequence.then.push_back(c.then[i]);
+  }
+  if (c.overlap < 0) return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: options->overlap = " + std::to_string(c.overlap) + " is negative");
+  if (c.overlap) sequence.overlap = c.overlap;
+  if (c.constraints_json) sequence.constraints_json = c.constraints_json, sequence.constraints_source = "options->constraints_json";
+  if (c.continue_json) sequence.continue_json = c.continue_json, sequence.continue_source = "options->continue_json";
   if (!c.object_vertices != !c.object_triangles)
     return CStatus(T2H_INVALID_ARGUMENT, "t2h_generate: give options->object_vertices and object_triangles together, or neither");
   if (c.object_vertex_top && !c.object_vertices)
@@ -437,6 +461,7 @@ inline CStatus c_generate_options(const t2h_generate_options& c, t2h_generation&
   o.threads = c.threads;
   if (c.progress) o.progress = [fn = c.progress, user = c.progress_user](int64_t done, int64_t total) { return fn(user, done, total) == 0; };
   g.prompt = o.text;
+  for (const std::string& next : sequence.then) g.prompt += " Then: " + next;
   g.seed = o.seed;
   return {};
 }
@@ -547,9 +572,9 @@ t2h_status_code t2h_generate(const t2h_model* model, const t2h_generate_options*
     if (!model) return t2h::detail::c_null("t2h_generate", "model");
     if (!options) return t2h::detail::c_null("t2h_generate", "options");
     auto g = std::make_unique<t2h_generation>();
-    t2h::GenerateOptions o;
+    t2h::SequenceOptions o;
     if (t2h::detail::CStatus s = t2h::detail::c_generate_options(*options, *g, o); s.code != T2H_OK) return s;
-    t2h::Result<t2h::Generation> result = model->model.generate(o);
+    t2h::Result<t2h::Generation> result = t2h::generate_sequence(model->model.pipeline(), o);
     if (!result) return result.status();
     g->model = model;
     g->result = std::move(*result);

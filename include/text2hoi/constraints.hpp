@@ -107,7 +107,7 @@ inline Result<MotionConstraints> continuation_of(const ObjectConvention& convent
 
 // Constraints from their JSON form (above); errors name the member at fault (the numbers
 // are checked against the model by imputation_of).
-inline Result<MotionConstraints> parse_constraints(const std::string& json);
+inline Result<MotionConstraints> parse_constraints(const std::string& json, const std::string& source = "constraints");
 
 // A continuation of an earlier generation from its JSON export (export.hpp: object.params,
 // left/right.params): the constraints, and which hands it had.
@@ -118,7 +118,7 @@ struct JsonContinuation {
   int64_t frames = 0;
 };
 inline Result<JsonContinuation> continuation_from_json(const std::string& json, const ObjectConvention& convention, int64_t hand_features,
-                                                       int64_t overlap);
+                                                       int64_t overlap, const std::string& source = "continuation");
 
 // Bends `path` through the object keyframes (see the top of this header).
 inline void pin_object_path(const MotionConstraints& constraints, const ObjectConvention& convention, ObjectPath& path);
@@ -316,8 +316,8 @@ class ConstraintReader {
 
 }  // namespace detail
 
-inline Result<MotionConstraints> parse_constraints(const std::string& json) {
-  const detail::ConstraintReader in("constraints");
+inline Result<MotionConstraints> parse_constraints(const std::string& json, const std::string& source) {
+  const detail::ConstraintReader in(source);
   Result<detail::JsonValue> doc = detail::parse_json(json.data(), json.size());
   if (!doc) return in.bad(doc.status().message());
   if (Status s = in.only(*doc, {"object", "left", "right", "passes", "border_frames"}, "the document"); !s) return s;
@@ -392,8 +392,8 @@ inline Result<MotionConstraints> parse_constraints(const std::string& json) {
 }
 
 inline Result<JsonContinuation> continuation_from_json(const std::string& json, const ObjectConvention& convention, int64_t hand_features,
-                                                       int64_t overlap) {
-  const detail::ConstraintReader in("continuation");
+                                                       int64_t overlap, const std::string& source) {
+  const detail::ConstraintReader in(source);
   Result<detail::JsonValue> doc = detail::parse_json(json.data(), json.size());
   if (!doc) return in.bad(doc.status().message());
   if (!doc->is_object()) return in.bad("the document is not a generation's JSON (an object with \"object\" and \"frames\")");
@@ -433,7 +433,7 @@ inline Result<JsonContinuation> continuation_from_json(const std::string& json, 
   Result<MotionConstraints> c = continuation_of(convention, object_params.data(), convention.pose_size(),
                                                 {out.hands[0] ? hands[0].data() : nullptr, out.hands[1] ? hands[1].data() : nullptr},
                                                 hand_features, out.frames, overlap);
-  if (!c) return c.status();
+  if (!c) return in.bad(c.status().message());
   out.constraints = std::move(*c);
   return out;
 }

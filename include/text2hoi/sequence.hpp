@@ -46,11 +46,22 @@
 
 namespace t2h {
 
+constexpr int64_t max_total_frames = 100000;  // a sequence's frames at most (55 min at 30 fps)
+
 struct SequenceOptions {
   GenerateOptions options;        // the first segment's prompt, and the settings of every segment
   std::vector<std::string> then;  // the prompts after the first, in order
-  int64_t overlap = 10;           // frames each segment shares with the one before (≥ 1)
-  int64_t total_frames = 0;       // one prompt this long (may exceed max_frames); 0 = each segment's own length
+  int64_t overlap = 10;           // frames each segment shares with the one before (≥ 1), and with continue_json's
+  // One prompt this long (past max_frames: windows); 0 = each segment's own length, or
+  // options.frames when that is past max_frames with no `then`.
+  int64_t total_frames = 0;
+  // What the bindings pass as text (constraints.hpp): constraints in their JSON form, which
+  // replace options.constraints, and an earlier generation's JSON export to continue (its
+  // last `overlap` frames become the first's; its hands unless options.hand says else, and
+  // its catalogue object unless options.object names one or gives a mesh). "" = none;
+  // `source` names them in errors (a file's path).
+  std::string constraints_json, constraints_source = "constraints";
+  std::string continue_json, continue_source = "continuation";
 };
 
 inline Result<Generation> generate_sequence(const Pipeline& pipeline, const SequenceOptions& sequence);
@@ -73,17 +84,20 @@ inline Result<std::vector<SequencePart>> sequence_parts(const Pipeline& pipeline
   if (s.total_frames < 0) return bad("total_frames = " + std::to_string(s.total_frames) + " is negative");
   if (s.total_frames > 0 && !s.then.empty())
     return bad("a total length is for one prompt repeated in windows; with several prompts give each segment's frames (options.frames)");
+  if (!s.then.empty() && s.options.frames > max_frames)
+    return bad("with several prompts, frames is each prompt's length: 1 … " + std::to_string(max_frames) + " for this model");
   if (K < 1 || K >= max_frames) return bad("an overlap of " + std::to_string(K) + " frames; 1 … " + std::to_string(max_frames - 1) + " are allowed");
+  // One prompt longer than the model's frames: total_frames, or options.frames past the maximum.
+  const int64_t total = s.total_frames ? s.total_frames : s.then.empty() && s.options.frames > max_frames ? s.options.frames : 0;
   std::vector<SequencePart> parts;
-  if (s.total_frames > 0) {
-    if (s.options.frames != 0 && s.options.frames != s.total_frames)
-      return bad("give the length once: frames " + std::to_string(s.options.frames) + " and total_frames " + std::to_string(s.total_frames));
-    const int64_t limit = 100000;
-    if (s.total_frames > limit) return bad("total_frames = " + std::to_string(s.total_frames) + "; at most " + std::to_string(limit));
-    int64_t covered = std::min(s.total_frames, max_frames);
+  if (total > 0) {
+    if (s.options.frames != 0 && s.options.frames != total)
+      return bad("give the length once: frames " + std::to_string(s.options.frames) + " and total_frames " + std::to_string(total));
+    if (total > max_total_frames) return bad(std::to_string(total) + " frames; at most " + std::to_string(max_total_frames));
+    int64_t covered = std::min(total, max_frames);
     parts.push_back({s.options.text, covered});
-    while (covered < s.total_frames) {
-      const int64_t fresh = std::min(max_frames - K, s.total_frames - covered);
+    while (covered < total) {
+      const int64_t fresh = std::min(max_frames - K, total - covered);
       parts.push_back({s.options.text, fresh + K});
       covered += fresh;
     }
@@ -106,7 +120,30 @@ inline void append_rows(std::vector<float>& out, const Tensor& t, int64_t first,
 
 }  // namespace detail
 
-inline Result<Generation> generate_sequence(const Pipeline& pipeline, const SequenceOptions& s) {
+inline Result<Generation> generate_sequence(const Pipeline& pipeline, const SequenceOptions& request) {
+  SequenceOptions s = request;
+  if (!s.constraints_json.empty()) {
+    Result<MotionConstraints> c = parse_constraints(s.constraints_json, s.constraints_source);
+    if (!c) return c.status();
+    s.options.constraints = std::move(*c);
+  }
+  if (!s.continue_json.empty()) {
+    Result<JsonContinuation> previous = continuation_from_json(s.continue_json, pipeline.object_convention(),
+                                                               pipeline.denoiser().sizes().hand_features, s.overlap, s.continue_source);
+    if (!previous) return previous.status();
+    MotionConstraints& c = s.options.constraints;
+    c.object.insert(c.object.end(), previous->constraints.object.begin(), previous->constraints.object.end());
+    c.hands.insert(c.hands.end(), previous->constraints.hands.begin(), previous->constraints.hands.end());
+    const std::array<bool, 2>& had = previous->hands;
+    if (!s.options.hand) s.options.hand = had[0] && had[1] ? HandType::both : had[0] ? HandType::left : HandType::right;
+    if (s.options.object.name.empty() && !s.options.object.mesh) {
+      const std::vector<std::string>& names = pipeline.object_names();
+      if (previous->object_name.empty() || std::find(names.begin(), names.end(), previous->object_name) == names.end())
+        return Status(StatusCode::invalid_argument, s.continue_source + ": the earlier generation used a mesh of the caller's, not one of "
+                                                                        "this model's catalogue: pass the same mesh again");
+      s.options.object.name = previous->object_name;
+    }
+  }
   Result<std::vector<detail::SequencePart>> parts = detail::sequence_parts(pipeline, s);
   if (!parts) return parts.status();
   const int64_t n = static_cast<int64_t>(parts->size()), K = s.overlap;
@@ -160,7 +197,7 @@ inline Result<Generation> generate_sequence(const Pipeline& pipeline, const Sequ
       o.constraints.passes = s.options.constraints.passes;
     }
     Result<Generation> g = pipeline.generate(o);
-    if (!g) return g.status().with_context("segment " + std::to_string(i + 1) + " (\"" + part.text + "\")");
+    if (!g) return n == 1 ? g.status() : g.status().with_context("segment " + std::to_string(i + 1) + " (\"" + part.text + "\")");
     done.push_back(std::move(*g));
   }
   if (n == 1) return std::move(done.front());  // one prompt, one window: a plain generation

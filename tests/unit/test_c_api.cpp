@@ -315,8 +315,8 @@ TEST_CASE("bad options, unknown objects and absent hands") {
   o.object_name = "spaceship";
   fails(o, T2H_NOT_FOUND, "object 'spaceship' is not in the weight file's catalogue");
   o = short_run("Pick up the mug.");
-  o.frames = 151;
-  fails(o, T2H_INVALID_ARGUMENT, "frames must be 0 (automatic) or 1 … 150, got 151");
+  o.frames = 100001;
+  fails(o, T2H_INVALID_ARGUMENT, "sequence: 100001 frames; at most 100000");
   o = short_run("Pick up the mug.");
   o.precision = static_cast<t2h_precision>(7);
   fails(o, T2H_INVALID_ARGUMENT, "t2h_generate: options->precision must be T2H_PRECISION_FP32 or _BF16, got 7");
@@ -595,4 +595,84 @@ TEST_CASE("the mesh's placement options reach the generation, which reports what
   o.keep_placement = 1;
   CHECK(t2h_generate(f.c, &o, &g, &err) == T2H_INVALID_ARGUMENT);
   CHECK(std::string(err.message) == "object placement: keeping the mesh's placement excludes an up axis, units or a fit size");
+}
+
+TEST_CASE("constraints, a continuation and a sequence of prompts through the C API: the C++ API's results") {
+  const std::string path = R"({"object": [{"frame": 3, "position": [0.01, -0.02, 0.15]}]})";
+  t2h_generate_options o = short_run("Lift the mug.");
+  o.frames = 6;
+  o.constraints_json = path.c_str();
+  t2h_generation* g = generate(fixture().c, o);
+  t2h::SequenceOptions cpp;
+  cpp.options.text = o.text, cpp.options.seed = o.seed, cpp.options.frames = o.frames;
+  cpp.constraints_json = path;
+  t2h::Result<t2h::Generation> expected = t2h::generate_sequence(fixture().cpp.pipeline(), cpp);
+  REQUIRE_MESSAGE(expected, expected.status().message());
+  const float* object = nullptr;
+  t2h_shape shape;
+  REQUIRE(t2h_generation_array(g, T2H_ARRAY_OBJECT_PARAMS, &shape, &object, nullptr) == T2H_OK);
+  CHECK(std::memcmp(object, expected->object_params.data(), expected->object_params.values().size() * sizeof(float)) == 0);
+  CHECK(object[3 * shape.dims[1] + 2] == doctest::Approx(0.15f).epsilon(1e-6));
+
+  // Continue it: the first 2 frames of the next are its last 2.
+  size_t size = 0;
+  REQUIRE(t2h_generation_json(g, nullptr, 0, &size, nullptr) == T2H_OK);
+  std::vector<char> json(size);
+  REQUIRE(t2h_generation_json(g, json.data(), json.size(), &size, nullptr) == T2H_OK);
+  t2h_generate_options next = short_run("Shake the mug.");
+  next.frames = 5;
+  next.continue_json = json.data();
+  next.overlap = 2;
+  t2h_generation* g2 = generate(fixture().c, next);
+  const float* object2 = nullptr;
+  REQUIRE(t2h_generation_array(g2, T2H_ARRAY_OBJECT_PARAMS, &shape, &object2, nullptr) == T2H_OK);
+  const int64_t width = shape.dims[1];
+  for (int64_t i = 0; i < 2 * width; ++i) CHECK(object2[i] == doctest::Approx(object[4 * width + i]).epsilon(1e-6));
+
+  // Two prompts in one sequence.
+  const char* then[] = {"Put the mug down."};
+  t2h_generate_options seq = short_run("Lift the mug.");
+  seq.frames = 6;
+  seq.then = then;
+  seq.then_count = 1;
+  seq.overlap = 2;
+  t2h_generation* g3 = generate(fixture().c, seq);
+  t2h_generation_info info;
+  REQUIRE(t2h_generation_get_info(g3, &info, nullptr) == T2H_OK);
+  CHECK(info.frames == 10);
+  t2h::SequenceOptions cpp_seq;
+  cpp_seq.options.text = seq.text, cpp_seq.options.seed = seq.seed, cpp_seq.options.frames = 6;
+  cpp_seq.then = {then[0]};
+  cpp_seq.overlap = 2;
+  t2h::Result<t2h::Generation> expected_seq = t2h::generate_sequence(fixture().cpp.pipeline(), cpp_seq);
+  REQUIRE_MESSAGE(expected_seq, expected_seq.status().message());
+  REQUIRE(t2h_generation_array(g3, T2H_ARRAY_OBJECT_PARAMS, &shape, &object, nullptr) == T2H_OK);
+  CHECK(std::memcmp(object, expected_seq->object_params.data(), expected_seq->object_params.values().size() * sizeof(float)) == 0);
+  for (t2h_generation* x : {g, g2, g3}) t2h_generation_free(x);
+
+  // Bad ones: a message naming the field.
+  auto refused = [](const t2h_generate_options& bad, const std::string& words) {
+    t2h_error err;
+    t2h_generation* none = nullptr;
+    CHECK(t2h_generate(fixture().c, &bad, &none, &err) == T2H_INVALID_ARGUMENT);
+    CHECK(none == nullptr);
+    CHECK_MESSAGE(std::string(err.message).find(words) != std::string::npos, err.message);
+  };
+  t2h_generate_options bad = seq;
+  bad.then = nullptr;
+  refused(bad, "options->then (then_count is 1) is NULL");
+  const char* null_then[] = {nullptr};
+  bad.then = null_then;
+  refused(bad, "options->then[0] is NULL");
+  bad = seq;
+  bad.overlap = -1;
+  refused(bad, "options->overlap = -1 is negative");
+  bad = o;
+  bad.constraints_json = R"({"object": [{"frame": 9, "position": [0, 0, 0]}]})";
+  refused(bad, "names frame 9, but the motion has frames 0 … 5");
+  bad.constraints_json = "{";
+  refused(bad, "options->constraints_json: JSON at byte");
+  bad = next;
+  bad.continue_json = "[]";
+  refused(bad, "options->continue_json: the document is not a generation's JSON");
 }

@@ -146,6 +146,18 @@ class WasmGeneration {
     contact.set("touch", js_copy("Float32Array", g.contact_touch.data(), g.contact_touch.values().size()));
     out.set("contact", contact);
     out.set("textFeature", js_copy("Float32Array", g.text_feature.data(), g.text_feature.values().size()));
+    val segments = val::array();
+    for (const t2h::Generation::Segment& seg : g.segments) {
+      val v = val::object();
+      v.set("prompt", seg.text);
+      v.set("seed", std::to_string(seg.seed));
+      v.set("firstFrame", static_cast<double>(seg.first_frame));
+      v.set("frames", static_cast<double>(seg.frames));
+      v.set("handType", std::string(t2h::hand_type_name(seg.hand_type)));
+      v.set("verb", std::string(t2h::verb_name(seg.verb)));
+      segments.call<void>("push", v);
+    }
+    out.set("segments", segments);
     val timings = val::object();
     timings.set("text", g.timings.text);
     timings.set("object", g.timings.object);
@@ -268,11 +280,22 @@ class WasmModel {
   // ("" = by format), units ("" = automatic), fit (0 = none), keepPlacement (placement.hpp),
   // seed (decimal string), frames, hand ("" = from the text), steps,
   // sampler, ddimEta, guidance, precision ("fp32" | "bf16"), refine, settle, handByClip, threads (1 … the module's workers + 1; index.js
-  // caps it), progress (a function returning true to go on).
+  // caps it), progress (a function returning true to go on), constraints and continueFrom
+  // (JSON text, "" = none; constraints.hpp), then (an array of prompts), overlap (0 = 10).
   val generate(const val& o, WasmGeneration& out) const {
     out = WasmGeneration();
     out.model_ = this;
-    t2h::GenerateOptions options;
+    t2h::SequenceOptions sequence;
+    sequence.constraints_json = o["constraints"].as<std::string>();
+    sequence.constraints_source = "options.constraints";
+    sequence.continue_json = o["continueFrom"].as<std::string>();
+    sequence.continue_source = "options.continueFrom";
+    const val then = o["then"];
+    const int then_count = then["length"].as<int>();
+    for (int i = 0; i < then_count; ++i) sequence.then.push_back(then[i].as<std::string>());
+    const int64_t overlap = static_cast<int64_t>(o["overlap"].as<double>());
+    if (overlap) sequence.overlap = overlap;
+    t2h::GenerateOptions& options = sequence.options;
     options.text = o["text"].as<std::string>();
     options.object.name = o["objectName"].as<std::string>();
     if (!o["vertices"].isNull()) {
@@ -306,10 +329,11 @@ class WasmModel {
     options.progress = [progress](int64_t done, int64_t total) {
       return progress(static_cast<double>(done), static_cast<double>(total)).as<bool>();
     };
-    t2h::Result<t2h::Generation> g = model_->generate(options);
+    t2h::Result<t2h::Generation> g = t2h::generate_sequence(model_->pipeline(), sequence);
     if (!g) return failure(g.status());
     out.result_ = std::move(*g);
     out.prompt_ = options.text;
+    for (const std::string& next : sequence.then) out.prompt_ += " Then: " + next;
     out.seed_ = options.seed;
     return success(val::undefined());
   }

@@ -263,3 +263,38 @@ test('hostile input: detached buffers, lone surrogates, numbers out of range, wr
   assert.equal(g.frames, 8);
   g.dispose();
 });
+
+test('constraints, a continuation and a sequence of prompts', () => {
+  const quick = { object: 'mug', seed: 2, steps: 10, sampler: 'ddim', frames: 30 };
+  const lifted = [0.02, -0.03, 0.18];
+  const first = model.generate({ ...quick, text: 'Lift the mug.', constraints: { object: [{ frame: 15, position: lifted }] } });
+  const width = first.object.paramCount;
+  for (let d = 0; d < 3; d++) assert.ok(Math.abs(first.object.params[15 * width + d] - lifted[d]) <= 1e-5, `keyframe coordinate ${d}`);
+  // The same constraints as JSON text give the same bits.
+  const again = model.generate({ ...quick, text: 'Lift the mug.', constraints: JSON.stringify({ object: [{ frame: 15, position: lifted }] }) });
+  assert.deepEqual(again.object.params, first.object.params);
+  // A continuation from the Generation: its first 5 frames are the first's last 5.
+  const next = model.generate({ ...quick, text: 'Shake the mug.', seed: 3, continueFrom: first, overlap: 5 });
+  for (let i = 0; i < 5 * width; i++) assert.ok(Math.abs(next.object.params[i] - first.object.params[25 * width + i]) <= 1e-5, `overlap value ${i}`);
+  assert.equal(next.handType, first.handType);
+  // Two prompts, one sequence with its segments.
+  const seq = model.generate({ ...quick, text: 'Pick up the mug.', then: ['Put the mug down.'], overlap: 6 });
+  assert.equal(seq.frames, 54);
+  assert.deepEqual(seq.segments.map((s) => [s.firstFrame, s.frames, s.seed]), [[0, 30, '2'], [24, 30, '3']]);
+  assert.equal(first.segments.length, 0);
+  assert.ok(JSON.parse(seq.exportJSON()).segments.length === 2);
+  for (const g of [first, again, next, seq]) g.dispose();
+  const refused = (options, words) => assert.throws(() => model.generate({ ...quick, text: 'Lift the mug.', ...options }), (e) => {
+    assert.ok(e instanceof t2h.Text2HOIError, `${e}`);
+    assert.ok(e.message.includes(words), `'${e.message}' names '${words}'`);
+    return true;
+  });
+  refused({ constraints: { object: [{ frame: 30, position: [0, 0, 0] }] } }, 'names frame 30, but the motion has frames 0 … 29');
+  refused({ constraints: { object: [{ frame: 3, postion: [0, 0, 0] }] } }, 'options.constraints: object keyframe 0 has an unknown member "postion"');
+  refused({ constraints: 7 }, 'options.constraints must be');
+  refused({ continueFrom: '{}' }, 'options.continueFrom: object.params is missing');
+  refused({ continueFrom: {} }, 'options.continueFrom must be a Generation');
+  refused({ then: 'Put it down.' }, 'options.then must be an array');
+  refused({ then: ['\ud800'] }, 'options.then[0] is not well-formed Unicode');
+  refused({ overlap: 0 }, 'options.overlap must be a positive integer');
+});

@@ -5,9 +5,9 @@
 // threaded module runs (the page is cross-origin isolated), "Next seed" reruns with the
 // seed one higher, an upload is previewed on the table with a hand beside it, a failed
 // upload keeps the object that was in use and says which, the picker always shows the
-// object Generate uses, and no console error or warning and no failed request — with
-// screenshots in T2H_WORK (page.png, next_seed.png, upload_preview.png,
-// failed_upload.png) to look at; then the page served without the COOP/COEP headers
+// object Generate uses, an object path's keyframes shown and kept, a step after the prompt,
+// and no console error or warning and no failed request — with screenshots in T2H_WORK
+// (page.png, next_seed.png, upload_preview.png, failed_upload.png, path_then.png) to look at; then the page served without the COOP/COEP headers
 // (serve.mjs --no-isolation) falls back to one thread and still generates. Run by ctest
 // (wasm/test/tests.cmake), which sets T2H_MODEL and T2H_WORK.
 import assert from 'node:assert/strict';
@@ -212,5 +212,35 @@ test('without COOP/COEP the page falls back to one thread and still generates', 
   await page.fill('#prompt', 'Pick up the mug with your right hand, lift it to your mouth, drink from it, and then put it down.');
   await run(page);
   assert.match(await page.textContent('#notices'), /", and then put it down\." was left out/);
+  assert.deepEqual(problems, [], 'no console errors or warnings, no failed request');
+});
+
+test('an object path with its keyframes shown, and steps after the prompt', async (t) => {
+  const problems = [];
+  const page = await open(url, problems);
+  await page.selectOption('#object', 'mug');
+  await page.fill('#steps', '6');
+  const path = { object: [{ frame: 0, position: [0, 0, 0] }, { frame: 20, position: [0, 0, 0.15] }, { frame: 40, position: [-0.1, 0, 0] }] };
+  const choose = (name, text) => page.setInputFiles('#path-file', { name, mimeType: 'application/json', buffer: Buffer.from(text) });
+  await choose('lift.json', JSON.stringify(path));
+  await page.waitForFunction(() => /lift\.json: 3 object keyframes/.test(document.getElementById('path-info').textContent));
+  const markers = await page.evaluate(() => window.text2hoiPage.keyframes());
+  assert.deepEqual(markers.map((m) => m.name), ['keyframe_0', 'keyframe_20', 'keyframe_40']);
+  assert.deepEqual(markers[1].position.map((v) => +v.toFixed(6)), [0, 0.15, 0], 'the lifted keyframe 15 cm above the table (three.js +y up)');
+  // A broken file keeps the path in use and says so.
+  await choose('broken.json', '{"object": [');
+  await page.waitForFunction(() => /was not used as a path/.test(document.getElementById('status').textContent));
+  assert.match(await page.textContent('#status'), /Generate uses your earlier path lift\.json\.$/);
+  await page.fill('#then', 'Put the mug down.\n');
+  assert.equal(await run(page), 'Done: playing.');
+  assert.match(await page.textContent('#summary'), /; 2 steps from frames 0, \d+\.$/);
+  await page.click('#play');
+  const origin = await page.evaluate(() => window.text2hoiPage.objectOrigin(20));
+  assert.ok(Math.hypot(origin[0], origin[1] - 0.15, origin[2]) < 1e-4, `the mug at its keyframe on frame 20: ${origin}`);
+  await page.waitForTimeout(300);
+  await page.screenshot({ path: join(work, 'path_then.png') });
+  t.diagnostic(`object path and a second step: ${await page.textContent('#summary')}; screenshot ${join(work, 'path_then.png')}`);
+  await page.click('#path-clear');
+  assert.deepEqual(await page.evaluate(() => window.text2hoiPage.keyframes()), [], 'dropping the path removes its markers');
   assert.deepEqual(problems, [], 'no console errors or warnings, no failed request');
 });
