@@ -20,12 +20,11 @@ On the embedded default model, 20 DDIM steps. Cases:
 import json
 import math
 import os
-import shutil
 import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from checks import Checks  # noqa: E402
+from checks import run_case  # noqa: E402
 
 QUICK = ["--steps", "20", "--sampler", "ddim", "--threads", "1"]
 
@@ -222,15 +221,5 @@ def long(cli, work, check):
 CASES = {"object_path": object_path, "continue": continue_, "refused": refused, "then": then, "long": long}
 
 
-def main(cli, work, case):
-    work = os.path.join(os.path.abspath(work), case)
-    shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(work)
-    check = Checks()
-    CASES[case](cli, work, check)
-    print(f"{check.passed} passed, {check.failed} failed")
-    return 1 if check.failed else 0
-
-
 if __name__ == "__main__":
-    sys.exit(main(*sys.argv[1:]))
+    sys.exit(run_case(CASES, *sys.argv[1:]))

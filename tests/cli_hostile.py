@@ -21,7 +21,6 @@ On the embedded default model. Cases:
 import glob
 import os
 import resource
-import shutil
 import signal
 import socket
 import subprocess
@@ -31,7 +30,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import make_big_mesh  # noqa: E402
-from checks import Checks  # noqa: E402
+from checks import run_case  # noqa: E402
 
 PROMPT = "Pick up the mug."
 SHORT = ["--steps", "2", "--frames", "8", "--quiet"]
@@ -211,19 +210,5 @@ def large_mesh_memory(cli, work, check):
 CASES = {f.__name__: f for f in (special_files, force_json_folder, outputs_first, signal_diffusion, signal_write, large_mesh_memory)}
 
 
-def main(cli, work, case):
-    work = os.path.join(os.path.abspath(work), case)
-    if os.path.isdir(work):
-        for root, dirs, _ in os.walk(work):  # a read-only folder of an earlier run
-            for d in dirs:
-                os.chmod(os.path.join(root, d), 0o755)
-        shutil.rmtree(work)
-    os.makedirs(work)
-    check = Checks()
-    CASES[case](cli, work, check)
-    print(f"{check.passed} passed, {check.failed} failed")
-    return 1 if check.failed else 0
-
-
 if __name__ == "__main__":
-    sys.exit(main(*sys.argv[1:]))
+    sys.exit(run_case(CASES, *sys.argv[1:]))

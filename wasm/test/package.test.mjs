@@ -201,7 +201,7 @@ test('bad input throws with the library\'s message', async () => {
   assert.throws(() => model.generate({ ...request, object: 'spaceship' }), fails('not found', /object 'spaceship' is not in the weight file's catalogue/));
   assert.throws(() => model.generate({ ...request, steps: 1 }), fails('invalid argument', /1 steps requested; the schedule allows 2 to/));
   assert.throws(() => model.generate({ ...request, steps: 5000 }), fails('invalid argument', /5000 steps requested/));
-  assert.throws(() => model.generate({ ...request, frames: 100000 }), fails('invalid argument', /frames must be/));
+  assert.throws(() => model.generate({ ...request, frames: 100001 }), fails('invalid argument', /100001 frames; at most 100000/));
   assert.throws(() => model.generate({ ...request, sampler: 'euler' }), fails('invalid argument', /'ddpm' or 'ddim'/));
   assert.throws(() => model.generate({ ...request, object: { vertices: [0, 0, 0], triangles: new Uint32Array(3) } }),
     /vertices must be a Float32Array/);
@@ -284,17 +284,18 @@ test('constraints, a continuation and a sequence of prompts', () => {
   assert.equal(first.segments.length, 0);
   assert.ok(JSON.parse(seq.exportJSON()).segments.length === 2);
   for (const g of [first, again, next, seq]) g.dispose();
-  const refused = (options, words) => assert.throws(() => model.generate({ ...quick, text: 'Lift the mug.', ...options }), (e) => {
-    assert.ok(e instanceof t2h.Text2HOIError, `${e}`);
+  // The library's refusals are Text2HOIErrors; a value of the wrong type is a TypeError.
+  const refused = (options, words, kind = t2h.Text2HOIError) => assert.throws(() => model.generate({ ...quick, text: 'Lift the mug.', ...options }), (e) => {
+    assert.ok(e instanceof kind, `${e}`);
     assert.ok(e.message.includes(words), `'${e.message}' names '${words}'`);
     return true;
   });
   refused({ constraints: { object: [{ frame: 30, position: [0, 0, 0] }] } }, 'names frame 30, but the motion has frames 0 … 29');
   refused({ constraints: { object: [{ frame: 3, postion: [0, 0, 0] }] } }, 'options.constraints: object keyframe 0 has an unknown member "postion"');
-  refused({ constraints: 7 }, 'options.constraints must be');
+  refused({ constraints: 7 }, 'options.constraints must be', TypeError);
   refused({ continueFrom: '{}' }, 'options.continueFrom: object.params is missing');
-  refused({ continueFrom: {} }, 'options.continueFrom must be a Generation');
-  refused({ then: 'Put it down.' }, 'options.then must be an array');
+  refused({ continueFrom: {} }, 'options.continueFrom must be a Generation', TypeError);
+  refused({ then: 'Put it down.' }, 'options.then must be an array', TypeError);
   refused({ then: ['\ud800'] }, 'options.then[0] is not well-formed Unicode');
-  refused({ overlap: 0 }, 'options.overlap must be a positive integer');
+  refused({ overlap: 0 }, 'options.overlap must be a positive integer', TypeError);
 });
