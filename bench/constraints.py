@@ -112,7 +112,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     work = tempfile.mkdtemp(prefix="t2h_constraints_")
     quick = ["--steps", str(args.steps), "--sampler", "ddim", "--threads", "2"]
-    weights = t2h_gguf.Reader(args.weights)
+    weights = t2h_gguf.read(args.weights)
     up = 2 if weights.value("text2hoi.dataset.up_axis") == "z" else 1
     shapes = catalogue_shapes(weights)
     hands = handlib.load_hands(args.weights)

@@ -17,12 +17,15 @@
 //   back through every keyframe: on a keyframe the pose is the given one, between two
 //   keyframes the correction (a turn about the object's origin, a shift, an angle) is
 //   interpolated (slerp, linear), and before the first and after the last it fades out
-//   over border_frames (minimum jerk). The hands attached afterwards carry the object on
+//   over border_frames, or longer where it is large (at most 1 cm and 0.05 rad a frame on
+//   average; minimum jerk). lift_onto_support() then raises any other frame the bend left
+//   below the support by what it sinks. The hands attached afterwards carry the object on
 //   that path.
 // * Hand keyframes: the first 3 entries of a hand vector (its translation), the first 9 (and
 //   its global orientation) or all of them, on one frame each. The refiner and settling
 //   change the hands, so the given entries are put back after them with impose_known()'s
-//   border blend (imputation.hpp).
+//   border blend (imputation.hpp), over border_frames or longer where the hand has moved
+//   far from them (hand_border_frames: at most 1 cm a frame on average).
 // An object path given on every frame is followed exactly; the verb's own motion (verb.hpp)
 // shows only between sparse keyframes.
 //
@@ -122,6 +125,13 @@ inline Result<JsonContinuation> continuation_from_json(const std::string& json, 
 
 // Bends `path` through the object keyframes (see the top of this header).
 inline void pin_object_path(const MotionConstraints& constraints, const ObjectConvention& convention, ObjectPath& path);
+// Raises every frame but the keyframes whose lowest point is below `support` (along `up`) onto it.
+inline void lift_onto_support(const MotionConstraints& constraints, const LowestPoint& lowest, double support, const Vec3d& up,
+                              ObjectPath& path);
+// The border of the blend that puts the given hand entries back on `params` [frames, H] of
+// hand `right`: border_frames, or more where the hand's translation is far from them.
+inline int64_t hand_border_frames(const MotionConstraints& constraints, bool right, const float* params, int64_t hand_features,
+                                  int64_t frames);
 
 // ----------------------------------------------------------------------------------
 // Implementation
@@ -438,14 +448,32 @@ inline Result<JsonContinuation> continuation_from_json(const std::string& json, 
   return out;
 }
 
+namespace detail {
+
+// A correction of the object's pose: a turn about its origin, a shift, the lid's angle.
+struct PathCorrection {
+  Mat3d turn{1, 0, 0, 0, 1, 0, 0, 0, 1};
+  Vec3d shift{0, 0, 0};
+  double angle = 0;
+};
+
+// Frames over which a correction fades out: border_frames, or more where the correction is
+// large, so that it moves the object by at most fade_step per frame on average (minimum
+// jerk peaks at 1.875 times its mean speed).
+constexpr double fade_step = 0.01;       // m a frame
+constexpr double fade_turn_step = 0.05;  // rad a frame
+inline double fade_frames(int64_t border_frames, const PathCorrection& c) {
+  const double distance = std::sqrt(c.shift[0] * c.shift[0] + c.shift[1] * c.shift[1] + c.shift[2] * c.shift[2]);
+  const double turn = std::acos(std::clamp((c.turn[0] + c.turn[4] + c.turn[8] - 1) / 2, -1.0, 1.0));
+  const double needed = 1.875 * std::max({distance / fade_step, turn / fade_turn_step, std::fabs(c.angle) / fade_turn_step});
+  return std::max(double(std::max<int64_t>(border_frames, 0)), std::ceil(needed));
+}
+
+}  // namespace detail
+
 inline void pin_object_path(const MotionConstraints& c, const ObjectConvention& convention, ObjectPath& path) {
   const int64_t L = path.frames();
-  // Per frame: the correction (turn about the object's origin, shift, angle), given on keyframes.
-  struct Correction {
-    Mat3d turn{1, 0, 0, 0, 1, 0, 0, 0, 1};
-    Vec3d shift{0, 0, 0};
-    double angle = 0;
-  };
+  using Correction = detail::PathCorrection;  // per frame, given on keyframes
   std::vector<std::optional<Correction>> given(static_cast<size_t>(L));
   for (const ObjectKeyframe& k : c.object) {
     if (k.frame < 0 || k.frame >= L) continue;
@@ -467,7 +495,6 @@ inline void pin_object_path(const MotionConstraints& c, const ObjectConvention& 
   for (int64_t f = 0; f < L; ++f)
     if (given[size_t(f)]) keys.push_back(f);
   if (keys.empty()) return;
-  const double B = double(std::max<int64_t>(c.border_frames, 0));
   for (int64_t f = 0; f < L; ++f) {
     Correction corr;
     const auto next = std::lower_bound(keys.begin(), keys.end(), f);
@@ -476,6 +503,7 @@ inline void pin_object_path(const MotionConstraints& c, const ObjectConvention& 
     } else if (next == keys.begin() || next == keys.end()) {  // before the first or after the last keyframe
       const int64_t k = next == keys.end() ? keys.back() : *next;
       const double d = double(k > f ? k - f : f - k);
+      const double B = detail::fade_frames(c.border_frames, *given[size_t(k)]);
       if (d > B) continue;
       corr = mix(Correction{}, *given[size_t(k)], 1 - min_jerk(d / (B + 1)));
     } else {
@@ -487,6 +515,31 @@ inline void pin_object_path(const MotionConstraints& c, const ObjectConvention& 
     for (int d = 0; d < 3; ++d) p.t[size_t(d)] += corr.shift[size_t(d)];
     path.angle[size_t(f)] += corr.angle;
   }
+}
+
+inline void lift_onto_support(const MotionConstraints& c, const LowestPoint& lowest, double support, const Vec3d& up, ObjectPath& path) {
+  std::vector<uint8_t> key(static_cast<size_t>(path.frames()), 0);
+  for (const ObjectKeyframe& k : c.object)
+    if (k.frame >= 0 && k.frame < path.frames()) key[size_t(k.frame)] = 1;
+  for (int64_t f = 0; f < path.frames(); ++f) {
+    if (key[size_t(f)]) continue;
+    RigidPose& p = path.pose[size_t(f)];
+    const double sink = support - lowest(p);
+    if (sink > 0)
+      for (int d = 0; d < 3; ++d) p.t[size_t(d)] += sink * up[size_t(d)];
+  }
+}
+
+inline int64_t hand_border_frames(const MotionConstraints& c, bool right, const float* params, int64_t hand_features, int64_t frames) {
+  double far = 0;
+  for (const HandKeyframe& k : c.hands) {
+    if (k.right != right || k.frame < 0 || k.frame >= frames) continue;
+    const float* x = params + k.frame * hand_features;
+    double d2 = 0;
+    for (size_t d = 0; d < 3 && d < k.params.size(); ++d) d2 += (double(k.params[d]) - x[d]) * (double(k.params[d]) - x[d]);
+    far = std::max(far, std::sqrt(d2));
+  }
+  return std::max<int64_t>(c.border_frames, static_cast<int64_t>(std::ceil(1.875 * far / detail::fade_step)));
 }
 
 }  // namespace t2h

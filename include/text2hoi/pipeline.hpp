@@ -613,7 +613,7 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
       if (present[h]) {
         const int64_t offset = h == 0 ? 0 : sizes.right_offset();
         impose_known(hands[h]->params.data(), sampler.imputation.weight.data() + offset, sampler.imputation.value.data() + offset, L, H,
-                     options.constraints.border_frames);
+                     hand_border_frames(options.constraints, h == 1, hands[h]->params.data(), H, L));
       }
 
   // Final hands.
@@ -681,6 +681,7 @@ inline Status Pipeline::hold_and_settle(Generation& g, const TriangleMesh& mesh,
     // such as put down's letting go at 3/4: the caller's path says when the object moves),
     // and the hands carry it as it is.
     pin_object_path(constraints, convention_, path);
+    lift_onto_support(constraints, lowest, plan->support, plan->up, path);
     plan = plan_holds(scene, path, {hands[0], hands[1]});
     if (!plan) return plan.status();
     planned_on = &path;

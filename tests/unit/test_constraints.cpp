@@ -263,7 +263,8 @@ TEST_CASE("a sequence of prompts: one motion through every seam, its segments re
   CHECK(g->right.params.rows() == g->frames);
   CHECK(g->right.vertices.shape()[0] == g->frames);
   CHECK(g->object_params.rows() == g->frames);
-  for (float v : g->right.vertices.values()) REQUIRE(std::isfinite(v));
+  const auto& vertices = g->right.vertices.values();
+  CHECK(std::all_of(vertices.begin(), vertices.end(), [](float v) { return std::isfinite(v); }));
   // No jump at a seam larger than the largest step inside the segments.
   const int64_t seams[2] = {g->segments[1].first_frame + 8, g->segments[2].first_frame + 8};
   double inside = 0;
