@@ -145,7 +145,7 @@ def main(argv=None):
     for kind in ("sparse", "whole"):
         for settle in (True, False):
             sel = [r for r in rows if r["path"] == kind and r["settle"] == settle]
-            line = f"  {kind:6s} path, {'settled' if settle else 'raw    '}: largest keyframe error {max(r['error_m'] for r in sel) * 1e3:.4f} mm"
+            line = f"  {kind:6s} path, {'settled' if settle else 'raw    '}: largest keyframe error {max(r['error_m'] for r in sel) * 1e3:.2g} mm"
             if settle:
                 line += (f"; floating {100 * statistics.mean(r['floating'] for r in sel):.1f} % of frames, below the table "
                          f"{100 * statistics.mean(r['below'] for r in sel):.1f} %, off-table frames gripped {100 * statistics.mean(r['held'] for r in sel):.0f} %")
@@ -199,7 +199,7 @@ def main(argv=None):
             out = os.path.join(work, "p.json")
             run(args.cli, ["Lift it.", "--weights", file, *obj, "--frames", "90", *quick, "--object-path", path_file, "--out",
                            os.path.join(work, "p.glb"), "--json", out])
-            print(f"  {name}: largest keyframe error {keyframe_error(json.load(open(out)), whole_path(90, up)) * 1e3:.4f} mm")
+            print(f"  {name}: largest keyframe error {keyframe_error(json.load(open(out)), whole_path(90, up)) * 1e3:.2g} mm")
     report["cost"] = cost
     if args.json:
         json.dump(report, open(args.json, "w"), indent=1)
