@@ -35,6 +35,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -111,6 +112,23 @@ inline Result<std::vector<SequencePart>> sequence_parts(const Pipeline& pipeline
     parts.push_back({text, s.options.frames});
   }
   return parts;
+}
+
+// The first catalogue name that `text` has as a word (case ignored; "_" in a name reads as a
+// space), or "".
+inline std::string catalogue_name_in(const std::string& text, const std::vector<std::string>& names) {
+  auto lower = [](std::string x) {
+    for (char& c : x) c = c == '_' ? ' ' : static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return x;
+  };
+  const std::string t = lower(text);
+  auto letter = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0; };
+  for (const std::string& name : names) {
+    const std::string n = lower(name);
+    for (size_t at = t.find(n); !n.empty() && at != std::string::npos; at = t.find(n, at + 1))
+      if ((at == 0 || !letter(t[at - 1])) && (at + n.size() == t.size() || !letter(t[at + n.size()]))) return name;
+  }
+  return "";
 }
 
 // Rows [first, first + count) of a [frames, width] tensor appended to `out`.
@@ -243,8 +261,10 @@ inline Result<Generation> generate_sequence(const Pipeline& pipeline, const Sequ
     }
     for (const std::string& notice : g.notices)
       notices.push_back("segment " + std::to_string(i + 1) + ": " + notice);
-    if (i > 0 && !g.object_name.empty() && g.object_name != first.object_name)
-      notices.push_back("segment " + std::to_string(i + 1) + " keeps the sequence's object");
+    const std::string named = i > 0 ? detail::catalogue_name_in((*parts)[size_t(i)].text, pipeline.object_names()) : "";
+    if (!named.empty() && named != first.object_name)
+      notices.push_back("segment " + std::to_string(i + 1) + " names the " + named + ", but a sequence has one object: it keeps " +
+                        (first.object_name.empty() ? std::string("your mesh") : "the " + first.object_name));
     const auto& t = g.timings;
     timings.text += t.text, timings.object += t.object, timings.diffusion += t.diffusion, timings.refiner += t.refiner;
     timings.settle += t.settle, timings.hands += t.hands, timings.total += t.total;

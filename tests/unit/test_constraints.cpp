@@ -312,3 +312,19 @@ TEST_CASE("a motion longer than the model's frames: overlapping windows of one p
   bad.then = {"   "};
   CHECK(t2h::generate_sequence(model().pipeline(), bad).status().message().find("prompt 2 is empty") != std::string::npos);
 }
+
+TEST_CASE("a later prompt that names another object: the sequence keeps its one object and says so") {
+  CHECK(t2h::detail::catalogue_name_in("Then pour from the Bottle.", {"mug", "bottle"}) == "bottle");
+  CHECK(t2h::detail::catalogue_name_in("Lift the mugs.", {"mug"}).empty());
+  CHECK(t2h::detail::catalogue_name_in("Open the lidded box.", {"lidded_box"}) == "lidded_box");
+  t2h::SequenceOptions s;
+  s.options = quick("Pick up the mug.", 4);
+  s.options.frames = 24;
+  s.then = {"Pour from the bottle."};
+  s.overlap = 6;
+  t2h::Result<t2h::Generation> g = t2h::generate_sequence(model().pipeline(), s);
+  REQUIRE_MESSAGE(g, g.status().message());
+  CHECK(g->object_name == "mug");
+  CHECK(std::find(g->notices.begin(), g->notices.end(), "segment 2 names the bottle, but a sequence has one object: it keeps the mug") !=
+        g->notices.end());
+}
