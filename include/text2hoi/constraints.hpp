@@ -139,19 +139,10 @@ inline int64_t hand_border_frames(const MotionConstraints& constraints, bool rig
 
 namespace detail {
 
-// The rot6d that the object vector stores for a pose rotation R (the convention applied).
-inline std::array<float, 6> object_rot6d(const ObjectConvention& convention, const Mat3& pose_rotation) {
-  const Mat3 stored = convention.rotation == ObjectRotation::transpose ? transpose(pose_rotation) : pose_rotation;
-  std::array<float, 6> out{};
-  matrix_to_rot6d(stored, out.data());
-  return out;
-}
-
 // The pose rotation that the object vector's rot6d of R stands for (Gram–Schmidt of it):
 // R itself, rounded, for a proper rotation.
 inline Mat3 stored_pose_rotation(const ObjectConvention& convention, const Mat3& pose_rotation) {
-  const Mat3 stored = rot6d_to_matrix(object_rot6d(convention, pose_rotation).data());
-  return convention.rotation == ObjectRotation::transpose ? transpose(stored) : stored;
+  return convention.rotation_of(convention.rot6d_of(pose_rotation).data());
 }
 
 inline Status check_rotation(const Mat3& r, const std::string& where) {
@@ -207,7 +198,7 @@ inline Result<Imputation> imputation_of(const MotionConstraints& c, const Denois
       if (Status s = give(row + d, k.position[size_t(d)], what); !s) return s;
     if (k.rotation) {
       if (Status s = detail::check_rotation(*k.rotation, what); !s) return s;
-      const std::array<float, 6> nearest = detail::object_rot6d(convention, detail::stored_pose_rotation(convention, *k.rotation));
+      const std::array<float, 6> nearest = convention.rot6d_of(detail::stored_pose_rotation(convention, *k.rotation));
       for (int d = 0; d < 6; ++d)
         if (Status s = give(row + 3 + d, nearest[size_t(d)], what); !s) return s;
     }
@@ -250,8 +241,7 @@ inline Result<MotionConstraints> continuation_of(const ObjectConvention& convent
     ObjectKeyframe key;
     key.frame = k;
     key.position = {x[0], x[1], x[2]};
-    const Mat3 stored = rot6d_to_matrix(x + 3);
-    key.rotation = convention.rotation == ObjectRotation::transpose ? transpose(stored) : stored;
+    key.rotation = convention.rotation_of(x + 3);
     if (convention.articulated) key.angle = x[9];
     c.object.push_back(key);
     for (int h = 0; h < 2; ++h)

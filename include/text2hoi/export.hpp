@@ -237,8 +237,7 @@ inline Result<std::vector<uint8_t>> generation_glb(const Pipeline& pipeline, con
     }
     for (int64_t f = 0; f < frames; ++f) {
       const float* pose = g.object_params.row(f);
-      Mat3 r = rot6d_to_matrix(pose + 3);
-      if (convention.rotation == ObjectRotation::transpose) r = transpose(r);
+      Mat3 r = convention.rotation_of(pose + 3);
       if (part == 1) {  // the release turns the top by (0, 0, −angle) about its own frame's z
         const float aa[3] = {0, 0, -pose[9]};
         r = matmul(r, axis_angle_to_matrix(aa));

@@ -40,6 +40,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -92,6 +93,17 @@ struct ObjectConvention {
 
   // Values per frame in the object vector: t, rot6d and, when articulated, the angle.
   int64_t pose_size() const { return articulated ? 10 : 9; }
+  // The pose rotation R (object frame → world: p' = R p + t) an object vector's rot6d
+  // stands for, and the rot6d stored for R (its first two columns, the convention applied).
+  Mat3 rotation_of(const float* rot6d) const {
+    const Mat3 r = rot6d_to_matrix(rot6d);
+    return rotation == ObjectRotation::transpose ? transpose(r) : r;
+  }
+  std::array<float, 6> rot6d_of(const Mat3& pose_rotation) const {
+    std::array<float, 6> out{};
+    matrix_to_rot6d(rotation == ObjectRotation::transpose ? transpose(pose_rotation) : pose_rotation, out.data());
+    return out;
+  }
   static Result<ObjectConvention> load(const WeightFile& file);
 };
 
@@ -270,8 +282,7 @@ inline Result<ObjectConvention> ObjectConvention::load(const WeightFile& file) {
 
 inline void pose_object_points(const ObjectConvention& convention, const float* pose, const float* points, int64_t count,
                                const uint8_t* top, float* out) {
-  Mat3 r = rot6d_to_matrix(pose + 3);
-  if (convention.rotation == ObjectRotation::transpose) r = transpose(r);
+  const Mat3 r = convention.rotation_of(pose + 3);
   // Turning by the angle about (0, 0, −1) is turning by −angle about +z.
   const bool articulate = convention.articulated && top;
   const double angle = articulate ? pose[9] : 0;

@@ -375,9 +375,7 @@ inline ObjectPath object_path(const ObjectConvention& convention, const float* o
   const int64_t width = convention.pose_size();
   for (int64_t f = 0; f < frames; ++f) {
     const float* x = object_params + f * width;
-    Mat3 r = rot6d_to_matrix(x + 3);
-    if (convention.rotation == ObjectRotation::transpose) r = transpose(r);
-    path.pose.push_back({detail::to_double(r), {x[0], x[1], x[2]}});
+    path.pose.push_back({detail::to_double(convention.rotation_of(x + 3)), {x[0], x[1], x[2]}});
     path.angle.push_back(convention.articulated ? x[9] : 0.0);
   }
   return path;
@@ -389,8 +387,8 @@ inline void write_object_path(const ObjectConvention& convention, const ObjectPa
     float* x = object_params + f * width;
     const RigidPose& p = path.pose[static_cast<size_t>(f)];
     for (int d = 0; d < 3; ++d) x[d] = static_cast<float>(p.t[d]);
-    const Mat3d r = convention.rotation == ObjectRotation::transpose ? detail::mat_transpose(p.r) : p.r;
-    matrix_to_rot6d(detail::to_float(r), x + 3);
+    const std::array<float, 6> r6 = convention.rot6d_of(detail::to_float(p.r));
+    std::copy(r6.begin(), r6.end(), x + 3);
     if (convention.articulated) x[9] = static_cast<float>(path.angle[static_cast<size_t>(f)]);
   }
 }

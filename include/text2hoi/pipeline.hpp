@@ -489,8 +489,12 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
     }
   }
   const bool left = has_left_hand(g.hand_type), right = has_right_hand(g.hand_type);
-  Result<Imputation> known = imputation_of(options.constraints, sizes, convention_, g.frames, left, right);
-  if (!known) return known.status();
+  Imputation known;  // none without constraints
+  if (!options.constraints.empty()) {
+    Result<Imputation> checked = imputation_of(options.constraints, sizes, convention_, g.frames, left, right);
+    if (!checked) return checked.status();
+    known = std::move(*checked);
+  }
   g.timings.text = detail::elapsed_ms(start);
 
   // Object: points, features, contact map, the condition F.
@@ -549,7 +553,7 @@ inline Result<Generation> Pipeline::generate(const GenerateOptions& options) con
   sampler.method = options.sampler;
   sampler.ddim_eta = options.ddim_eta;
   sampler.progress = options.progress;
-  if (!options.constraints.empty()) sampler.imputation = std::move(*known);
+  sampler.imputation = std::move(known);
   FloatBuffer motion(static_cast<size_t>(sizes.motion_size()));
   if (Status s = sample(denoiser_, schedule_, cond, sampler, motion.data()); !s) return s;
   g.timings.diffusion = detail::elapsed_ms(t0);

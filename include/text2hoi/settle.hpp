@@ -538,9 +538,7 @@ inline ObjectFrames object_frames(const SettleInput& in) {
   const int64_t width = in.convention->pose_size();
   for (int64_t f = 0; f < in.frames; ++f) {
     const float* pose = in.object_params + f * width;
-    Mat3 r = rot6d_to_matrix(pose + 3);
-    if (in.convention->rotation == ObjectRotation::transpose) r = transpose(r);
-    o.rotation.push_back(r);
+    o.rotation.push_back(in.convention->rotation_of(pose + 3));
     o.translation.push_back({pose[0], pose[1], pose[2]});
     o.angle.push_back(in.convention->articulated ? pose[9] : 0.0);
   }

@@ -122,8 +122,7 @@ inline std::vector<float> hand_touch(const ObjectConvention& convention, const f
 
   for (int64_t f = 0; f < frames; ++f) {
     const float* pose = object_params + f * width;
-    Mat3 r = rot6d_to_matrix(pose + 3);  // object → world: w = R p + t
-    if (convention.rotation == ObjectRotation::transpose) r = transpose(r);
+    const Mat3 r = convention.rotation_of(pose + 3);  // object → world: w = R p + t
     local.clear();
     for (const float* v : hands.vertices) {
       if (!v) continue;
